@@ -1,0 +1,38 @@
+"""The cloth world: a simulated fabric workspace with an overhead RGB-D-IR camera.
+
+No torch is needed here. The pieces, one job each:
+
+- `config`: dataclasses for the cloth, the solver, the table and the camera;
+- `physics`: position-based dynamics of the cloth (numba);
+- `camera`: pixel <-> table conversions and depth / IR / RGB rendering;
+- `actions`: grasp, carry along an arc, release, settle;
+- `world`: `ClothWorld`, which joins them and measures the paper's metrics;
+- `initial`: smooth, crumpled and the fixed evaluation configurations;
+- `demonstrator`: the privileged scripted demonstrator (the world's "human");
+- `metrics`: coverage, best-alignment IoU and the success criterion;
+- `env`: the Gymnasium environment `ClothFoldEnv` (id ``handfold/ClothFold-v0``).
+"""
+
+import gymnasium as _gym
+
+from .actions import NARROW_GRASP, WIDE_GRASP, ActionResult, paper_grasp_width
+from .camera import IR_CLOTH_THRESHOLD, Camera, Frame, cloth_mask
+from .config import CameraConfig, ClothConfig, SimConfig, TableConfig, WorldConfig
+from .demonstrator import Action, ScriptedDemonstrator
+from .env import ClothFoldEnv
+from .initial import EVALUATION_SEEDS, crumpled, evaluation_configuration, smooth
+from .metrics import SUCCESS_IOU, best_iou, coverage, goal_polygons, is_success
+from .physics import ClothState, SimulationError
+from .world import METRIC_SIZE, ClothWorld, Metrics
+
+ENV_ID = "handfold/ClothFold-v0"
+if ENV_ID not in _gym.registry:
+    _gym.register(id=ENV_ID, entry_point="handfold.world.env:ClothFoldEnv")
+
+__all__ = [
+    "Action", "ActionResult", "Camera", "CameraConfig", "ClothConfig", "ClothFoldEnv", "ClothState",
+    "ClothWorld", "ENV_ID", "EVALUATION_SEEDS", "Frame", "IR_CLOTH_THRESHOLD", "METRIC_SIZE", "Metrics",
+    "NARROW_GRASP", "ScriptedDemonstrator", "SimConfig", "SimulationError", "SUCCESS_IOU", "TableConfig",
+    "WIDE_GRASP", "WorldConfig", "best_iou", "cloth_mask", "coverage", "crumpled", "evaluation_configuration",
+    "goal_polygons", "is_success", "paper_grasp_width", "smooth",
+]
