@@ -1,0 +1,32 @@
+"""Every course notebook runs headless with small parameters (papermill), as CI runs them."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("[0-9][0-9]_*.ipynb"))
+#: Small values for CI, per notebook; the notebooks' own defaults give the full-quality run.
+CI_PARAMETERS: dict[str, dict] = {
+    "00_the_cloth_world.ipynb": {"seed": 3, "max_actions": 15},
+}
+
+
+def test_there_are_notebooks():
+    assert NOTEBOOKS
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_notebook_has_a_parameters_cell(path):
+    cells = json.loads(path.read_text())["cells"]
+    assert any("parameters" in c.get("metadata", {}).get("tags", []) for c in cells)
+
+
+@pytest.mark.notebooks
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_notebook_runs_headless(path, tmp_path):
+    papermill = pytest.importorskip("papermill")
+    params = dict(CI_PARAMETERS.get(path.name, {}), output_dir=str(tmp_path))
+    papermill.execute_notebook(str(path), str(tmp_path / path.name), parameters=params,
+                               kernel_name="python3", cwd=str(path.parent), progress_bar=False)
+    assert any(tmp_path.glob("*.json")), "the notebook should write its documented output file"
