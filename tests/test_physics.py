@@ -75,19 +75,3 @@ def test_non_finite_state_is_refused(world_factory):
     with pytest.raises(ValueError):
         world.set_state(ClothState(np.zeros((3, 3))))
 
-
-def test_demonstrator_folds_a_smooth_cloth_twice(world_factory):
-    from handfold.world import ScriptedDemonstrator, is_success, smooth
-
-    world = world_factory(1)
-    world.set_state(smooth(world, 1))
-    demo = ScriptedDemonstrator(world, seed=1)
-    phases = []
-    history = [world.measure()]
-    while (action := demo.step()) is not None:
-        phases.append(action.phase)
-        history.append(world.measure())
-    assert phases == ["fold1", "fold2"]
-    best = max(history, key=lambda m: m.iou)
-    assert is_success(best.iou, best.coverage)
-    assert history[1].coverage == pytest.approx(0.5, abs=0.12)

@@ -193,10 +193,11 @@ class ScriptedDemonstrator:
         ideal, _ = mirror(pos[:, :2], src, dst)
         direction = (src - dst) / np.linalg.norm(src - dst)
         lateral = np.array([-direction[1], direction[0]])
+        half = self.world.config.table.half - 0.005
         best, best_err = None, math.inf
         for inset in (0.0, 0.01, 0.02, 0.03, 0.04):
             for side in (-0.01, 0.0, 0.01):
-                place = dst + inset * direction + side * lateral
+                place = np.clip(dst + inset * direction + side * lateral, -half, half)
                 action = Action(src.copy(), place, WIDE_GRASP, self.phase)
                 after = self._simulate(action)
                 if self.phase == "fold1":

@@ -30,16 +30,20 @@ def smooth(world: ClothWorld, seed: int) -> ClothState:
 
 
 def crumpled(world: ClothWorld, seed: int) -> ClothState:
-    """A crumpled cloth: random drags of a flat cloth, then a drop from ~25 cm by one point."""
+    """A crumpled cloth: random drags of a flat cloth, then lifted ~25 cm by one point and laid down.
+
+    The world's own state is left as it was; the new state is returned.
+    """
     rng = np.random.default_rng(seed)
     sim = world.sim
-    state = smooth(world, int(rng.integers(2**31)))
-    world.set_state(state)
+    previous = world.state
+    world.set_state(smooth(world, int(rng.integers(2**31))))
     for _ in range(int(rng.integers(1, 3))):
-        pick = state.positions[rng.integers(len(state.positions)), :2]
+        pick = world.state.positions[rng.integers(len(world.state.positions)), :2]
         place = np.clip(pick + rng.normal(0, 0.06, 2), -0.12, 0.12)
         world.pick_and_place(pick, place, float(rng.choice([NARROW_GRASP, WIDE_GRASP])))
     state = world.state
+    world.state = previous
     # hold one random particle up high, then lay the cloth down sideways and let go
     held = np.array([rng.integers(len(state.positions))])
     heading = rng.uniform(0, 2 * math.pi)
@@ -52,7 +56,7 @@ def crumpled(world: ClothWorld, seed: int) -> ClothState:
     lay = arc_path(top, low, 0.0, 50)
     sim.run(state, 50, held, lay[:, None, :])
     sim.run(state, sim.sim.settle_max_steps * 2, settle=True)
-    world._keep_on_table(state)
+    world.keep_on_table(state)
     return state
 
 
@@ -69,5 +73,5 @@ def evaluation_configuration(world: ClothWorld, index: int, run: int) -> ClothSt
     c, s = math.cos(angle), math.sin(angle)
     base.positions[:, :2] = (xy - centre) @ np.array([[c, s], [-s, c]]) + centre + shift
     world.sim.settle(base)
-    world._keep_on_table(base)
+    world.keep_on_table(base)
     return base

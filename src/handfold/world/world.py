@@ -132,7 +132,7 @@ class ClothWorld:
         pick, place = self._checked_action(pick_xy, place_xy, grasp_width)
         trial = self.state.copy()  # committed only if the action completes
         result = pick_and_place(self.sim, trial, pick, place, grasp_width, record_every)
-        self._keep_on_table(trial)
+        self.keep_on_table(trial)
         self.state = trial
         return result
 
@@ -141,7 +141,7 @@ class ClothWorld:
         pick, place = self._checked_action(pick_xy, place_xy, grasp_width)
         trial = self.state.copy()
         pick_and_place(self.sim, trial, pick, place, grasp_width)
-        self._keep_on_table(trial)
+        self.keep_on_table(trial)
         return trial
 
     def pick_and_place_pixels(self, pick_uv, place_uv, grasp_width: float = NARROW_GRASP,
@@ -152,7 +152,7 @@ class ClothWorld:
         place = self.pixel_to_table_point(place_uv, depth)
         return self.pick_and_place(pick, place, grasp_width, record_every)
 
-    def _keep_on_table(self, state: ClothState) -> None:
-        """Clamp particles that would leave the table back onto its edge (the foam has a rim)."""
+    def keep_on_table(self, state: ClothState) -> None:
+        """Clamp particles of `state` that would leave the table back onto its edge (in place)."""
         half = self.config.table.half - self.sim.radius
         np.clip(state.positions[:, :2], -half, half, out=state.positions[:, :2])
