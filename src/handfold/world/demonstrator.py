@@ -166,6 +166,7 @@ class ScriptedDemonstrator:
         picks = [int(k) for k in order if score[k] > 0][: self.candidates]
         if not picks:
             picks = [int(np.argmax(score))]
+        current = self.coverage(state)
         best, best_cov = None, -1.0
         for k in picks:
             for width in (NARROW_GRASP, WIDE_GRASP):
@@ -173,7 +174,7 @@ class ScriptedDemonstrator:
                 cov = self.coverage(self._simulate(action))
                 if cov > best_cov:
                     best, best_cov = action, cov
-        if best_cov < self.coverage(state) + 0.003 and self.coverage(state) >= 0.9:
+        if best_cov < current + 0.003 and current >= 0.9:
             # smoothing has stalled on a nearly flat cloth: fold rather than waste actions
             self.phase = "fold1"
             return self._fold_action(state)

@@ -122,6 +122,15 @@ class ClothWorld:
             raise ValueError(f"grasp_width must be in (0, 0.1] metres, got {grasp_width!r}")
         return pick, place
 
+    def _simulate(self, pick_xy, place_xy, grasp_width: float,
+                  record_every: int | None) -> tuple[ClothState, ActionResult]:
+        """Run one action on a copy of the cloth; the world itself is not touched."""
+        pick, place = self._checked_action(pick_xy, place_xy, grasp_width)
+        trial = self.state.copy()
+        result = pick_and_place(self.sim, trial, pick, place, grasp_width, record_every)
+        self.keep_on_table(trial)
+        return trial, result
+
     def pick_and_place(self, pick_xy, place_xy, grasp_width: float = NARROW_GRASP,
                        record_every: int | None = None) -> ActionResult:
         """Pick at table point `pick_xy`, place at `place_xy` (metres); the cloth settles after.
@@ -129,20 +138,12 @@ class ClothWorld:
         Raises ValueError for points off the table or non-finite values, and SimulationError (with
         the cloth left as it was) if the simulation would go non-finite.
         """
-        pick, place = self._checked_action(pick_xy, place_xy, grasp_width)
-        trial = self.state.copy()  # committed only if the action completes
-        result = pick_and_place(self.sim, trial, pick, place, grasp_width, record_every)
-        self.keep_on_table(trial)
-        self.state = trial
+        self.state, result = self._simulate(pick_xy, place_xy, grasp_width, record_every)
         return result
 
     def preview(self, pick_xy, place_xy, grasp_width: float = NARROW_GRASP) -> ClothState:
         """The cloth state this pick-and-place would lead to, leaving the world unchanged."""
-        pick, place = self._checked_action(pick_xy, place_xy, grasp_width)
-        trial = self.state.copy()
-        pick_and_place(self.sim, trial, pick, place, grasp_width)
-        self.keep_on_table(trial)
-        return trial
+        return self._simulate(pick_xy, place_xy, grasp_width, None)[0]
 
     def pick_and_place_pixels(self, pick_uv, place_uv, grasp_width: float = NARROW_GRASP,
                               record_every: int | None = None) -> ActionResult:
