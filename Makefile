@@ -14,7 +14,7 @@ $(STAMP): requirements.txt pyproject.toml
 	$(PY) -m pip install -q -r requirements.txt
 	$(PY) -m pip install -q --no-deps -e .
 	$(PY) -m ipykernel install --sys-prefix --name python3 >/dev/null
-	$(PY) -c "import cv2, mediapipe, torch, numba, handfold.world; print('environment ok: cv2', cv2.__version__, 'mediapipe', mediapipe.__version__, 'torch', torch.__version__)"
+	$(PY) -c "import cv2, mediapipe, torch, numba, mujoco, imageio_ffmpeg, handfold.world; print('environment ok: cv2', cv2.__version__, 'mediapipe', mediapipe.__version__, 'torch', torch.__version__)"
 	touch $(STAMP)
 
 setup: $(STAMP)

@@ -75,7 +75,7 @@ def fold_thickness_ratio() -> float:
 
 
 def expert_episode(seed: int) -> dict:
-    from handfold.world import ClothWorld, ScriptedDemonstrator, crumpled, is_success
+    from handfold.world import ClothWorld, ScriptedDemonstrator, crumpled, episode_success
 
     world = ClothWorld(seed=seed)
     world.set_state(crumpled(world, seed))
@@ -84,15 +84,14 @@ def expert_episode(seed: int) -> dict:
     start = time.perf_counter()
     while demo.step() is not None:
         history.append(world.measure())
-    ious = [m.iou for m in history]
-    best = int(np.argmax(ious))
+    best, success = episode_success(history)
     return {
         "seed": seed,
         "actions": demo.actions_taken,
-        "iou": ious[best],
+        "iou": history[best].iou,
         "isc": max(m.coverage for m in history),
         "initial_coverage": history[0].coverage,
-        "success": is_success(ious[best], history[best].coverage),
+        "success": success,
         "wall_s": time.perf_counter() - start,
     }
 

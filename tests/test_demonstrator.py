@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from handfold.world import ScriptedDemonstrator, is_success, smooth
+from handfold.world import ScriptedDemonstrator, episode_success, smooth
 
 
 def test_demonstrator_folds_a_smooth_cloth_twice(world_factory):
@@ -14,8 +14,8 @@ def test_demonstrator_folds_a_smooth_cloth_twice(world_factory):
         phases.append(action.phase)
         history.append(world.measure())
     assert phases == ["fold1", "fold2"]
-    best = max(history, key=lambda m: m.iou)
-    assert is_success(best.iou, best.coverage)
+    best, success = episode_success(history)
+    assert success and history[best].folded and not history[0].folded
     assert history[1].coverage == pytest.approx(0.5, abs=0.12)
 
 
@@ -28,3 +28,51 @@ def test_demonstrator_keeps_its_actions_on_the_table(world_factory):
     while (action := demo.step()) is not None:
         assert np.abs(action.place).max() <= half and np.abs(action.pick).max() <= half
     assert demo.actions_taken >= 2
+
+
+def test_fit_base_recovers_the_square_under_a_folded_corner(world_factory):
+    from handfold.world.demonstrator import fit_base
+
+    world = world_factory(3)
+    flat = world.sim.flat_state((0.01, -0.02), 0.4, flip=True)
+    topo = world.topology
+    pos = flat.positions.copy()
+    # fold the (-x, -y) corner region over onto the cloth, one layer up
+    i, j = topo.grid_ij[:, 0], topo.grid_ij[:, 1]
+    flap = i + j < 6
+    corner = pos[topo.corners()[0], :2]
+    centre = pos[:, :2].mean(axis=0)
+    normal = (centre - corner) / np.linalg.norm(centre - corner)
+    crease = corner + normal * 0.03
+    side = (pos[flap, :2] - crease) @ normal
+    pos[flap, :2] -= 2 * side[:, None] * normal
+    pos[flap, 2] += world.config.cloth.thickness
+    cfg = world.config
+    target = fit_base(topo.rest_xy, topo.grid_shape, pos, world.faces,
+                      world.sim.radius + 0.5 * cfg.cloth.thickness, cfg.table.half - 0.01)
+    assert target is not None
+    assert np.abs(target - flat.positions[:, :2]).max() < 1e-6
+
+
+def test_demonstrator_smooths_and_folds_a_crumpled_cloth_without_touching_the_world(world_factory):
+    from handfold.world import crumpled
+
+    world = world_factory(4)
+    world.set_state(crumpled(world, 4))
+    demo = ScriptedDemonstrator(world, seed=4)
+    history = [world.measure()]
+    phases = []
+    while not demo.done():
+        before = world.state.positions.copy()
+        action = demo.next_action()
+        if action is None:
+            break
+        assert np.array_equal(world.state.positions, before)
+        world.pick_and_place(action.pick, action.place, action.grasp_width)
+        demo.actions_taken += 1
+        demo.phase = {"fold1": "fold2", "fold2": "done"}.get(action.phase, demo.phase)
+        phases.append(action.phase)
+        history.append(world.measure())
+    assert phases[-2:] == ["fold1", "fold2"] and len(phases) <= 15
+    assert max(m.coverage for m in history) >= 0.95
+    assert episode_success(history)[1]

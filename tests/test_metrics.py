@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from handfold.world import WIDE_GRASP, best_iou, coverage, goal_polygons, is_success
+from handfold.world import WIDE_GRASP, best_iou, corners_met, coverage, goal_polygons, is_success
 from handfold.world.metrics import SUCCESS_IOU, rasterize
 
 PIXEL = 0.0025
@@ -53,7 +53,8 @@ def test_flat_cloth_covers_one_and_a_half_fold_fails(world_factory):
     half = world.measure()
     assert 0.4 < half.coverage < 0.65
     assert half.iou < SUCCESS_IOU
-    assert not is_success(max(flat.iou, half.iou), half.coverage)
+    assert not half.folded  # only one pair of corners met
+    assert not is_success(max(flat.iou, half.iou), half.coverage, True)
 
 
 def test_coverage_rejects_bad_reference():
@@ -61,8 +62,21 @@ def test_coverage_rejects_bad_reference():
         coverage(np.ones((4, 4), bool), 0)
 
 
-def test_success_needs_a_small_silhouette():
-    assert is_success(0.9, 0.26)
-    assert not is_success(0.9, 0.6)
-    assert not is_success(0.79, 0.26)
+def test_success_needs_a_small_folded_silhouette():
+    assert is_success(0.9, 0.26, True)
+    assert not is_success(0.9, 0.6, True)
+    assert not is_success(0.79, 0.26, True)
+    assert not is_success(0.9, 0.26, False)  # a crumpled heap with a triangle's outline
     assert math.isclose(SUCCESS_IOU, 0.80)
+
+
+def test_corners_met_needs_both_pairs():
+    side = 0.22
+    square = np.array([[0, 0, 0], [side, 0, 0], [side, side, 0], [0, side, 0]], float)
+    corners = np.arange(4)
+    assert not corners_met(square, corners, side)
+    folded = square.copy()
+    folded[0] = folded[2] + [0.01, 0, 0]  # A on C (first fold)
+    assert not corners_met(folded, corners, side)
+    folded[1] = folded[3] + [0, 0.02, 0]  # B on D (second fold)
+    assert corners_met(folded, corners, side)

@@ -9,6 +9,8 @@ NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("[0-
 #: Small values for CI, per notebook; the notebooks' own defaults give the full-quality run.
 CI_PARAMETERS: dict[str, dict] = {
     "00_the_cloth_world.ipynb": {"seed": 3, "max_actions": 15},
+    "01_hand_tracking.ipynb": {"max_frames": 240},
+    "02_building_the_dataset.ipynb": {"max_episodes": 3, "validation": 1, "augment_factor": 2},
 }
 
 

@@ -2,6 +2,12 @@
 
     handfold course --out outputs        run every course notebook headless (papermill)
     handfold demonstrate --seed 3        one scripted demonstration in the cloth world
+    handfold synthesize --episodes 15 --seed 0 --out data/recordings
+                                         record rendered-hand demonstration videos
+    handfold track RECORDING [--out episode.json]
+                                         MediaPipe hand tracking -> pick-and-place episode
+    handfold build-dataset EPISODES... --out DIR
+                                         tracked episodes -> 64x64 dataset (.npz + manifest.json)
 """
 
 from __future__ import annotations
@@ -34,27 +40,26 @@ def _course(args: argparse.Namespace) -> int:
 def _demonstrate(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from .world import ClothWorld, ScriptedDemonstrator, crumpled, is_success
+    from .world import ClothWorld, ScriptedDemonstrator, crumpled, episode_success
 
     world = ClothWorld(seed=args.seed)
     world.set_state(crumpled(world, args.seed))
     demo = ScriptedDemonstrator(world, seed=args.seed, max_actions=args.max_actions)
-    history = [world.measure().to_dict()]
+    history = [world.measure()]
     actions = []
     with tqdm(total=args.max_actions, desc="demonstration", unit="action", file=sys.stderr) as bar:
         while (action := demo.step()) is not None:
             actions.append(action.to_dict())
-            history.append(world.measure().to_dict())
+            history.append(world.measure())
             bar.update(1)
-    ious = [h["iou"] for h in history]
-    best = max(range(len(ious)), key=ious.__getitem__)
+    best, success = episode_success(history)
     summary = {
         "seed": args.seed,
         "actions": len(actions),
-        "isc": max(h["coverage"] for h in history),
-        "iou": ious[best],
-        "success": is_success(ious[best], history[best]["coverage"]),
-        "steps": history,
+        "isc": max(h.coverage for h in history),
+        "iou": history[best].iou,
+        "success": success,
+        "steps": [h.to_dict() for h in history],
         "episode_actions": actions,
     }
     text = json.dumps(summary, indent=2)
@@ -64,6 +69,82 @@ def _demonstrate(args: argparse.Namespace) -> int:
         tmp.write_text(text)
         tmp.replace(path)
     print(json.dumps({k: summary[k] for k in ("seed", "actions", "isc", "iou", "success")}))
+    return 0
+
+
+def _synthesize(args: argparse.Namespace) -> int:
+    from .synthetic import record_demonstrations
+
+    command = "python -m handfold.synthetic " + " ".join(
+        f"--{k.replace('_', '-')} {v}" for k, v in (("episodes", args.episodes), ("seed", args.seed),
+                                                     ("out", args.out), ("max_actions", args.max_actions)))
+    if args.validation is not None:
+        command += f" --validation {args.validation}"
+    try:
+        summary = record_demonstrations(args.out, args.episodes, seed=args.seed, validation=args.validation,
+                                        max_actions=args.max_actions, workers=args.workers,
+                                        overwrite=args.overwrite, command=command)
+    except (ValueError, OSError, RuntimeError) as err:
+        print(f"handfold synthesize: {err}", file=sys.stderr)
+        return 2
+    print(json.dumps({k: summary[k] for k in ("out", "episodes", "recorded", "bytes")}))
+    return 0
+
+
+def _track(args: argparse.Namespace) -> int:
+    import warnings
+    from dataclasses import replace
+
+    from .recording import RecordingError
+    from .tracking import TrackerConfig, TrackingError, TrackingWarning, track_recording
+
+    path = Path(args.recording)
+    if not path.exists():
+        print(f"handfold track: {path} does not exist", file=sys.stderr)
+        return 2
+    overrides = {"grasp_threshold": args.grasp, "release_threshold": args.release, "mode": args.mode}
+    config = replace(TrackerConfig(), **{k: v for k, v in overrides.items() if v is not None})
+    out = Path(args.out) if args.out else (path / "episode.json" if path.is_dir() else path.with_suffix(".episode.json"))
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", TrackingWarning)  # they are in the episode and printed below
+            episode, _ = track_recording(path, config, progress=True, max_frames=args.max_frames)
+    except (RecordingError, TrackingError, ValueError) as err:
+        print(f"handfold track: {err}", file=sys.stderr)
+        return 2
+    episode.save(out)
+    for note in episode.warnings:
+        print(f"warning: {note}", file=sys.stderr)
+    print(json.dumps({"episode": str(out), "steps": len(episode.steps),
+                      "complete_steps": len(episode.complete_steps()), "warnings": len(episode.warnings)}))
+    return 0
+
+
+def _build_dataset(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from .dataset import AugmentConfig, DatasetConfig, DatasetError, build_dataset
+
+    missing = [p for p in args.episodes if not Path(p).is_file()]
+    if missing:
+        print(f"handfold build-dataset: episode files not found: {missing}", file=sys.stderr)
+        return 2
+    try:
+        augment = replace(AugmentConfig(), **({} if args.augment is None else {"factor": args.augment}))
+        config = replace(DatasetConfig(augment=augment), seed=args.seed,
+                         **{k: v for k, v in (("validation", args.validation), ("max_snap_px", args.max_snap))
+                            if v is not None})
+        manifest = build_dataset(args.episodes, args.out, config, overwrite=args.overwrite, progress=True)
+    except (DatasetError, ValueError, OSError) as err:
+        print(f"handfold build-dataset: {err}", file=sys.stderr)
+        return 2
+    for d in manifest["dropped"]:
+        print(f"dropped: {d['episode']} step {d['step']}: {d['reason']}", file=sys.stderr)
+    counts = manifest["counts"]
+    print(json.dumps({"out": str(args.out), "train_samples": counts["train"]["samples"],
+                      "validation_samples": counts["validation"]["samples"],
+                      "actions": counts["train"]["actions"] + counts["validation"]["actions"],
+                      "dropped_actions": counts["dropped_actions"], "content_sha256": manifest["content_sha256"]}))
     return 0
 
 
@@ -80,6 +161,32 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-actions", type=int, default=15)
     p.add_argument("--json", help="write the episode (metrics per step, actions) to this file")
     p.set_defaults(func=_demonstrate)
+    p = sub.add_parser("synthesize", help="record synthetic rendered-hand demonstration videos")
+    p.add_argument("--episodes", type=int, default=15)
+    p.add_argument("--seed", type=int, default=0, help="seed of the first episode; the next ones count up")
+    p.add_argument("--out", default="data/recordings")
+    p.add_argument("--validation", type=int, help="episodes kept for validation (default: a third)")
+    p.add_argument("--max-actions", type=int, default=15)
+    p.add_argument("--workers", type=int, default=1, help="episodes recorded in parallel processes")
+    p.add_argument("--overwrite", action="store_true", help="re-record episodes that already exist")
+    p.set_defaults(func=_synthesize)
+    p = sub.add_parser("track", help="track the hand in a recording and extract its pick-and-place actions")
+    p.add_argument("recording", help="a recording folder or a plain video file")
+    p.add_argument("--out", help="episode JSON to write (default: RECORDING/episode.json)")
+    p.add_argument("--grasp", type=float, help="grasp threshold (default: the measured one)")
+    p.add_argument("--release", type=float, help="release threshold")
+    p.add_argument("--mode", choices=["normalized", "pixels"], help="normalised (default) or the paper's pixels")
+    p.add_argument("--max-frames", type=int, help="track only the first N frames")
+    p.set_defaults(func=_track)
+    p = sub.add_parser("build-dataset", help="turn tracked episodes into the 64x64 training dataset")
+    p.add_argument("episodes", nargs="+", help="episode JSON files made by `handfold track`")
+    p.add_argument("--out", required=True, help="dataset folder to write (manifest.json, train.npz, validation.npz)")
+    p.add_argument("--validation", type=int, help="episodes (the last by name) kept for validation (default 5)")
+    p.add_argument("--augment", type=int, help="samples per action, the original included (default 20)")
+    p.add_argument("--max-snap", type=float, help="drop actions snapped further than this (64x64 px, default 8)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--overwrite", action="store_true", help="replace an existing dataset folder")
+    p.set_defaults(func=_build_dataset)
     return parser
 
 

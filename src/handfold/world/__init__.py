@@ -21,7 +21,7 @@ from .config import CameraConfig, ClothConfig, SimConfig, TableConfig, WorldConf
 from .demonstrator import Action, ScriptedDemonstrator
 from .env import ClothFoldEnv
 from .initial import EVALUATION_SEEDS, crumpled, evaluation_configuration, smooth
-from .metrics import SUCCESS_IOU, best_iou, coverage, goal_polygons, is_success
+from .metrics import SUCCESS_IOU, best_iou, corners_met, coverage, episode_success, goal_polygons, is_success
 from .physics import ClothState, SimulationError
 from .world import METRIC_SIZE, ClothWorld, Metrics
 
@@ -34,5 +34,5 @@ __all__ = [
     "ClothWorld", "ENV_ID", "EVALUATION_SEEDS", "Frame", "IR_CLOTH_THRESHOLD", "METRIC_SIZE", "Metrics",
     "NARROW_GRASP", "ScriptedDemonstrator", "SimConfig", "SimulationError", "SUCCESS_IOU", "TableConfig",
     "WIDE_GRASP", "WorldConfig", "best_iou", "cloth_mask", "coverage", "crumpled", "evaluation_configuration",
-    "goal_polygons", "is_success", "paper_grasp_width", "smooth",
+    "corners_met", "episode_success", "goal_polygons", "is_success", "paper_grasp_width", "smooth",
 ]

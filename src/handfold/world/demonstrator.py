@@ -4,14 +4,19 @@ With privileged access to the particles it does what the paper's demonstrator do
 smooth the crumpled cloth, then fold it in half twice (corner to opposite corner, then the new two
 ends together) into the small triangle, within 15 actions.
 
-- **Smoothing**: fit the flat square to the current cloth (best rotation, reflection and shift),
-  then pull a visible particle that lies far from its place in that flat square to where it
-  belongs, with a top-layer pinch. Like a person it looks a little ahead: it tries its few best
-  candidates on a copy of the cloth and keeps the one that covers most.
-- **Folding**: once the cloth is smooth (or only two actions remain), pick a corner and lay it on
-  the opposite one, then the same with the two remaining ends, with a wide all-layer grasp. It
-  tries a few place points near the ideal one on a copy of the cloth and keeps the fold closest to
-  the ideal mirror image, as a person adjusts a fold by eye.
+- **Smoothing**: find the largest patch of the cloth that already lies flat on the table the right
+  side up (bottom layer, faces not turned over) and fit the flat square to it; the flaps folded over
+  it and the bunched parts then belong where that square puts them. Pull a visible particle lying
+  far from its place to where it belongs (top-layer pinch or wide grasp), or take a tucked-under
+  corner together with what covers it. Like a person it looks a little ahead: it tries its few best
+  candidates (plus a whole-cloth fit's) on a copy of the cloth and keeps the one that covers most;
+  when none helps it looks at other misplaced spots and pulls a little past the place.
+- **Folding**: once the cloth is smooth (or only two actions remain), pinch a corner and lay it on
+  the opposite one (aiming also at where that corner belongs in the fitted square, in case it is
+  curled), then lay one of the two remaining ends on the other, trying both, with a wide all-layer
+  grasp. Each fold tries place points near the ideal one on a copy of the cloth and keeps the one
+  whose silhouette best matches the ideal (the big triangle, then the small goal triangle), as a
+  person adjusts a fold by eye.
 
 Which corner, which candidate and small grasp offsets are drawn from a seeded generator, so the
 demonstrations vary like a human's but repeat exactly for a seed.
@@ -26,11 +31,11 @@ import cv2
 import numpy as np
 
 from .actions import NARROW_GRASP, WIDE_GRASP
-from .metrics import best_iou
+from .metrics import best_iou, fold_polygons
 from .physics import ClothState
 from .world import ClothWorld
 
-SMOOTH_COVERAGE = 0.96
+SMOOTH_COVERAGE = 0.975
 
 
 @dataclass(frozen=True)
@@ -59,6 +64,64 @@ def fit_flat(rest_xy: np.ndarray, xy: np.ndarray, margin: float) -> np.ndarray:
     u, _, vt = np.linalg.svd(p.T @ q)
     rot = u @ vt
     target = p @ rot + centre
+    lo, hi = target.min(axis=0), target.max(axis=0)
+    shift = np.clip(0.0, -margin - lo, margin - hi)
+    return target + shift
+
+
+def kabsch(source: np.ndarray, target: np.ndarray, weights: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Proper rotation `rot` and shift `t` minimising sum w |source @ rot + t - target|^2."""
+    w = np.ones(len(source)) if weights is None else weights
+    w = w / w.sum()
+    ms, mt = w @ source, w @ target
+    h = (source - ms).T @ ((target - mt) * w[:, None])
+    u, _, vt = np.linalg.svd(h)
+    d = np.sign(np.linalg.det(u @ vt)) or 1.0
+    rot = u @ np.diag([1.0, d]) @ vt
+    return rot, mt - ms @ rot
+
+
+def face_orientation(rest_xy: np.ndarray, xy: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Per particle: mean signed area of its faces now over their rest area (+1 flat face up, -1 flipped)."""
+    def cross(q):
+        a, b, c = q[faces[:, 0]], q[faces[:, 1]], q[faces[:, 2]]
+        return (b - a)[:, 0] * (c - a)[:, 1] - (b - a)[:, 1] * (c - a)[:, 0]
+    ratio = cross(xy) / cross(rest_xy)
+    total = np.zeros(len(xy))
+    count = np.zeros(len(xy))
+    for k in range(3):
+        np.add.at(total, faces[:, k], ratio)
+        np.add.at(count, faces[:, k], 1.0)
+    return total / np.maximum(count, 1.0)
+
+
+def fit_base(rest_xy: np.ndarray, grid_shape: tuple[int, int], positions: np.ndarray, faces: np.ndarray,
+             floor: float, margin: float) -> np.ndarray | None:
+    """Flat target that keeps the cloth's largest flat, bottom-layer, same-side-up patch where it lies.
+
+    A person smoothing a cloth leaves the part that already lies flat on the table alone and moves
+    the flaps folded over it (their faces are turned over) and the bunched parts back into the square
+    that patch belongs to. Returns None when no such patch exists.
+    """
+    xy = positions[:, :2]
+    orient = face_orientation(rest_xy, xy, faces)
+    low = positions[:, 2] < floor
+    best = None
+    for sign in (1.0, -1.0):
+        ok = (low & (orient * sign > 0.7)).reshape(grid_shape).astype(np.uint8)
+        n, labels = cv2.connectedComponents(ok, connectivity=4)
+        if n <= 1:
+            continue
+        sizes = np.bincount(labels.ravel())[1:]
+        k = int(np.argmax(sizes)) + 1
+        if best is None or sizes[k - 1] > best[0]:
+            best = (int(sizes[k - 1]), sign, labels.ravel() == k)
+    if best is None or best[0] < 12:
+        return None
+    _, sign, patch = best
+    src = rest_xy * np.array([sign, 1.0])
+    rot, t = kabsch(src[patch], xy[patch])
+    target = src @ rot + t
     lo, hi = target.min(axis=0), target.max(axis=0)
     shift = np.clip(0.0, -margin - lo, margin - hi)
     return target + shift
@@ -101,12 +164,16 @@ class ScriptedDemonstrator:
     """Privileged expert that smooths and double-folds the cloth of a `ClothWorld`."""
 
     def __init__(self, world: ClothWorld, seed: int, max_actions: int = 15,
-                 smooth_coverage: float = SMOOTH_COVERAGE, candidates: int = 4) -> None:
+                 smooth_coverage: float = SMOOTH_COVERAGE, candidates: int = 4, base_candidates: int = 3, hidden_candidates: int = 2) -> None:
         self.world = world
         self.rng = np.random.default_rng(seed)
         self.max_actions = max_actions
         self.smooth_coverage = smooth_coverage
         self.candidates = candidates
+        self.base_candidates = base_candidates
+        self.hidden_candidates = hidden_candidates
+        #: grasp widths tried for the first fold: a corner pinch lays the flap down mirrored best
+        self.fold1_widths: tuple[float, ...] = (NARROW_GRASP,)
         topo = world.topology
         self._flat_area = top_down_area(world.sim.flat_state().positions, world.faces)
         self._corners = topo.corners()
@@ -114,6 +181,10 @@ class ScriptedDemonstrator:
         self.actions_taken = 0
         self.phase = "smooth"
         self._fold_pair: tuple[int, int] | None = None
+        w, l = world.config.cloth.width / 2, world.config.cloth.length / 2
+        square = np.array([[-w, -l], [w, -l], [w, l], [-w, l]])
+        #: the ideal silhouette after the first fold (the big triangle)
+        self._half_goal = fold_polygons([square], square[0], square[2])
 
     # ------------------------------------------------------------- helpers
     def coverage(self, state: ClothState) -> float:
@@ -157,57 +228,112 @@ class ScriptedDemonstrator:
 
     def _smoothing_action(self, state: ClothState) -> Action:
         cfg = self.world.config
+        topo = self.world.topology
         pos = state.positions
-        target = fit_flat(self.world.topology.rest_xy, pos[:, :2], cfg.table.half - 0.01)
-        error = np.linalg.norm(pos[:, :2] - target, axis=1)
+        margin = cfg.table.half - 0.01
         seen = visible(pos, cfg.cloth.spacing * 0.9, cfg.cloth.thickness * 0.5)
-        score = np.where(seen, error * np.where(self._boundary, 1.5, 1.0), -1.0)
-        order = np.argsort(-score)[: self.candidates * 3]
-        picks = [int(k) for k in order if score[k] > 0][: self.candidates]
-        if not picks:
-            picks = [int(np.argmax(score))]
+        fits = []
+        base = fit_base(topo.rest_xy, topo.grid_shape, pos, self.world.faces,
+                        self.world.sim.radius + 0.5 * cfg.cloth.thickness, margin)
+        if base is not None:
+            fits.append((base, self.base_candidates))
+        fits.append((fit_flat(topo.rest_xy, pos[:, :2], margin), self.candidates - (self.base_candidates if base is not None else 0)))
+        moves = []
+        for target, count in fits:
+            if count <= 0:
+                continue
+            error = np.linalg.norm(pos[:, :2] - target, axis=1)
+            score = np.where(seen, error * np.where(self._boundary, 1.5, 1.0), -1.0)
+            order = np.argsort(-score)[: count * 3]
+            picks = [int(k) for k in order if score[k] > 0][:count] or [int(np.argmax(score))]
+            moves += [(k, target[k], (NARROW_GRASP, WIDE_GRASP)) for k in picks]
+        if base is not None and self.hidden_candidates > 0:
+            # a corner or edge tucked under another layer: take it together with what covers it
+            error = np.linalg.norm(pos[:, :2] - base, axis=1) * np.where(self._boundary, 1.5, 1.0)
+            hidden = np.argsort(-np.where(seen, -1.0, error))[: self.hidden_candidates]
+            moves += [(int(k), base[k], (WIDE_GRASP,)) for k in hidden if not seen[k] and error[k] > 0.02]
         current = self.coverage(state)
-        best, best_cov = None, -1.0
-        for k in picks:
-            for width in (NARROW_GRASP, WIDE_GRASP):
-                action = Action(self._jitter(pos[k, :2]), self._jitter(target[k], 0.002), width, "smooth")
-                cov = self.coverage(self._simulate(action))
-                if cov > best_cov:
-                    best, best_cov = action, cov
+        best, best_cov = self._best_move(pos, moves)
+        left = self.max_actions - self.actions_taken
+        if best_cov < current + 0.003 and left > 3:
+            # nothing obvious helps: look further, at misplaced spots away from those tried, and
+            # pull the worst one a little past its place (the cloth drags back as it is let go)
+            target = base if base is not None else fits[-1][0]
+            error = np.linalg.norm(pos[:, :2] - target, axis=1) * np.where(self._boundary, 1.5, 1.0)
+            tried = [k for k, _, _ in moves]
+            extra = []
+            for k in np.argsort(-np.where(seen, error, -1.0)):
+                if len(extra) >= self.candidates or error[k] < 0.005 or not seen[k]:
+                    break
+                near = [j for j in tried + extra if np.linalg.norm(pos[j, :2] - pos[k, :2]) < 0.03]
+                if not near:
+                    extra.append(int(k))
+            retry = [(k, target[k], (NARROW_GRASP, WIDE_GRASP)) for k in extra]
+            k0 = moves[0][0]
+            retry.append((k0, target[k0] + 0.3 * (target[k0] - pos[k0, :2]), (NARROW_GRASP, WIDE_GRASP)))
+            action, cov = self._best_move(pos, retry)
+            if cov > best_cov:
+                best, best_cov = action, cov
         if best_cov < current + 0.003 and current >= 0.9:
             # smoothing has stalled on a nearly flat cloth: fold rather than waste actions
             self.phase = "fold1"
             return self._fold_action(state)
         return best
 
+    def _best_move(self, pos: np.ndarray, moves: list) -> tuple[Action | None, float]:
+        """Of (particle, goal, widths) moves, the pull whose preview covers most, and that coverage."""
+        best, best_cov = None, -1.0
+        half = self.world.config.table.half - 0.005
+        for k, goal, widths in moves:
+            for width in widths:
+                action = Action(self._jitter(pos[k, :2]), np.clip(self._jitter(goal, 0.002), -half, half),
+                                width, "smooth")
+                cov = self.coverage(self._simulate(action))
+                if cov > best_cov:
+                    best, best_cov = action, cov
+        return best, best_cov
+
     def _fold_action(self, state: ClothState) -> Action:
         pos = state.positions
         c = self._corners
         if self.phase == "fold1":
             start = int(self.rng.integers(4))
-            source, target = c[start], c[(start + 2) % 4]
+            pairs = [(c[start], c[(start + 2) % 4])]
             self._fold_pair = (c[(start + 1) % 4], c[(start + 3) % 4])
+            widths = self.fold1_widths
         else:
             b, d = self._fold_pair
-            source, target = (b, d) if self.rng.random() < 0.5 else (d, b)
-        src, dst = pos[source, :2], pos[target, :2]
-        ideal, _ = mirror(pos[:, :2], src, dst)
-        direction = (src - dst) / np.linalg.norm(src - dst)
-        lateral = np.array([-direction[1], direction[0]])
+            # either remaining end may go onto the other: a person takes whichever lies better
+            pairs = [(b, d), (d, b)] if self.rng.random() < 0.5 else [(d, b), (b, d)]
+            widths = (WIDE_GRASP,)
         half = self.world.config.table.half - 0.005
         best, best_err = None, math.inf
-        for inset in (0.0, 0.01, 0.02, 0.03, 0.04):
-            for side in (-0.01, 0.0, 0.01):
-                place = np.clip(dst + inset * direction + side * lateral, -half, half)
-                action = Action(src.copy(), place, WIDE_GRASP, self.phase)
-                after = self._simulate(action)
-                if self.phase == "fold1":
-                    # closest to the ideal mirror image of the cloth
-                    err = float(np.mean(np.linalg.norm(after.positions[:, :2] - ideal, axis=1)))
-                else:
-                    # the final fold is judged as the metric judges it: by its silhouette
-                    mask = top_down_mask(after.positions, self.world.faces)
-                    err = -best_iou(mask, self.world.goal, 0.0025).iou
-                if err < best_err:
-                    best, best_err = action, err
+        flat = None
+        if self.phase == "fold1":
+            cfg = self.world.config
+            topo = self.world.topology
+            flat = fit_base(topo.rest_xy, topo.grid_shape, pos, self.world.faces,
+                            self.world.sim.radius + 0.5 * cfg.cloth.thickness, cfg.table.half - 0.01)
+        aims = []
+        for source, target in pairs:
+            aims.append((source, pos[target, :2]))
+            if flat is not None and np.linalg.norm(flat[target] - pos[target, :2]) > 0.004:
+                # also aim at where the opposite corner belongs, in case it is tucked or curled
+                aims.append((source, flat[target]))
+        for source, dst in aims:
+            src = pos[source, :2]
+            direction = (src - dst) / np.linalg.norm(src - dst)
+            lateral = np.array([-direction[1], direction[0]])
+            for width in widths:
+                for inset in (0.0, 0.01, 0.02, 0.03, 0.04):
+                    for side in (-0.01, 0.0, 0.01):
+                        place = np.clip(dst + inset * direction + side * lateral, -half, half)
+                        action = Action(src.copy(), place, width, self.phase)
+                        after = self._simulate(action)
+                        # judged by eye, as the metric judges: the silhouette against the ideal one
+                        goal = self._half_goal if self.phase == "fold1" else self.world.goal
+                        mask = top_down_mask(after.positions, self.world.faces)
+                        err = -best_iou(mask, goal, 0.0025).iou
+                        if err < best_err:
+                            best, best_err = action, err
         return best

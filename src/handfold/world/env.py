@@ -60,6 +60,7 @@ class ClothFoldEnv(gym.Env):
         self._best_iou = 0.0
         self._best_coverage = 0.0
         self._coverage_at_best_iou = 1.0
+        self._folded_at_best_iou = False
 
     # ------------------------------------------------------------------ API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -86,6 +87,7 @@ class ClothFoldEnv(gym.Env):
         self._best_iou = 0.0
         self._best_coverage = 0.0
         self._coverage_at_best_iou = 1.0
+        self._folded_at_best_iou = False
         self._frame = self.world.render()
         return self._observation(), self._info(grasp_width=None, missed=False)
 
@@ -125,13 +127,15 @@ class ClothFoldEnv(gym.Env):
         if m.iou > self._best_iou:
             self._best_iou = m.iou
             self._coverage_at_best_iou = m.coverage
+            self._folded_at_best_iou = m.folded
         return {
             "step": self._steps,
             "coverage": m.coverage,
             "iou": m.iou,
             "isc": self._best_coverage,
             "best_iou": self._best_iou,
-            "success": is_success(self._best_iou, self._coverage_at_best_iou),
+            "success": is_success(self._best_iou, self._coverage_at_best_iou, self._folded_at_best_iou),
+            "folded": m.folded,
             "grasp_width": grasp_width,
             "missed_grasp": missed,
         }

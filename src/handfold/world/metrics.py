@@ -24,6 +24,11 @@ import numpy as np
 SUCCESS_IOU = 0.80
 #: Coverage above which the cloth cannot be folded twice (an ideal double fold covers 0.25).
 SUCCESS_MAX_COVERAGE = 0.35
+#: How close (as a fraction of the cloth's shorter side) each pair of opposite corners must lie for
+#: the cloth to count as folded twice: 0.3 x 22 cm = 6.6 cm. Measured: the demonstrator's double
+#: folds leave the first pair 1-5.5 cm apart (the second fold drags it), the second 1-5 cm; a
+#: crumpled heap with a triangle's outline had its pairs 8 and 12 cm apart.
+CORNER_TOLERANCE = 0.3
 
 
 def _clip_halfplane(poly: np.ndarray, point: np.ndarray, normal: np.ndarray) -> np.ndarray:
@@ -161,7 +166,20 @@ def best_iou(mask: np.ndarray, goal: list[np.ndarray], pixel_size: float,
     return best
 
 
-def is_success(best_iou_over_episode: float, coverage_at_best: float) -> bool:
+def corners_met(positions: np.ndarray, corners: np.ndarray, side: float,
+                tolerance: float = CORNER_TOLERANCE) -> bool:
+    """True when both pairs of opposite corners lie together (within `tolerance` x `side`, in xy).
+
+    Folding the square corner to corner puts A on C; folding the triangle in half puts B on D. A
+    human judge sees this at a glance; a silhouette alone does not show it (a crumpled heap can have
+    a triangle's outline).
+    """
+    p = np.asarray(positions)[np.asarray(corners)][:, :2]
+    limit = tolerance * side
+    return bool(np.linalg.norm(p[0] - p[2]) <= limit and np.linalg.norm(p[1] - p[3]) <= limit)
+
+
+def is_success(best_iou_over_episode: float, coverage_at_best: float, folded_at_best: bool) -> bool:
     """Quantitative stand-in for the paper's "folded twice into the triangle, <= 1 minor defect".
 
     - IoU >= 0.80 after best alignment. An ideal first fold (the big triangle) scores at most 0.50
@@ -170,7 +188,21 @@ def is_success(best_iou_over_episode: float, coverage_at_best: float) -> bool:
       above 0.80, while two such defects together fall below it (`tests/test_metrics.py`
       measures these shapes).
     - coverage <= 0.35 at that step: the silhouette must be small enough to be four layers thick
-      (an ideal double fold covers 0.25), so a compact crumpled heap of triangle-like outline
-      cannot pass on its silhouette alone.
+      (an ideal double fold covers 0.25).
+    - the cloth is folded at that step (`corners_met`: each pair of opposite corners together). A
+      compact crumpled heap can match the triangle's outline (measured: a crumpled cloth pressed
+      into a triangle-like heap reached IoU 0.83 at coverage 0.30 with its opposite corners 8 and
+      12 cm apart), and a person would not call that folded. The corner tolerance (6.6 cm for the
+      22 cm cloth) admits the drag a real second fold gives the first pair.
     """
-    return best_iou_over_episode >= SUCCESS_IOU and coverage_at_best <= SUCCESS_MAX_COVERAGE
+    return (best_iou_over_episode >= SUCCESS_IOU and coverage_at_best <= SUCCESS_MAX_COVERAGE
+            and bool(folded_at_best))
+
+
+def episode_success(history: list) -> tuple[int, bool]:
+    """(index of the best-IoU step, success) over a list of per-step `Metrics`."""
+    if not history:
+        raise ValueError("an episode needs at least one measurement")
+    best = int(np.argmax([m.iou for m in history]))
+    m = history[best]
+    return best, is_success(m.iou, m.coverage, m.folded)

@@ -30,9 +30,10 @@ class Metrics:
 
     coverage: float
     iou: float
+    folded: bool = False  # both pairs of opposite corners together (metrics.corners_met)
 
-    def to_dict(self) -> dict[str, float]:
-        return {"coverage": self.coverage, "iou": self.iou}
+    def to_dict(self) -> dict:
+        return {"coverage": self.coverage, "iou": self.iou, "folded": self.folded}
 
 
 class ClothWorld:
@@ -80,11 +81,14 @@ class ClothWorld:
         return cv2.resize(crop, (METRIC_SIZE, METRIC_SIZE), interpolation=cv2.INTER_AREA) > 0.5
 
     def measure(self, frame: Frame | None = None) -> Metrics:
-        """Coverage and best-alignment IoU of the cloth mask seen in `frame` (default: now)."""
+        """Coverage and best-alignment IoU of the cloth mask seen in `frame` (default: a noise-free
+        render now), and whether the current cloth is folded (from its state, as a judge would see)."""
         mask = self.metric_mask(frame if frame is not None else self.render(noise=False))
+        cloth = self.config.cloth
         return Metrics(
             coverage=metrics.coverage(mask, self._flat_pixels),
             iou=metrics.best_iou(mask, self.goal, self.metric_pixel_size).iou,
+            folded=metrics.corners_met(self.state.positions, self.topology.corners(), min(cloth.width, cloth.length)),
         )
 
     # --------------------------------------------------------------- acting

@@ -1,0 +1,485 @@
+"""Recordings: what an overhead RGB-D-IR camera produced, on disk, synthetic or your own.
+
+A recording is a folder (DESIGN.md section 2):
+
+    recording.json     format, version, frame count, frame rate, which streams exist, free "source" info
+    camera.json        intrinsics, image size, depth scale, camera pose, table size, workspace crop
+    rgb.mp4            the colour video
+    depth.npz          uint16 array "depth" (K, H, W) in units of camera.json's depth_scale
+                       (0 = no reading), or "depth_delta" (int16 frame-to-frame differences of it,
+                       lossless and compact for still scenes), plus "frame_index" (K,): the colour
+                       frame each depth frame was taken with (default: one per colour frame);
+                       or a folder depth/ of 16-bit PNGs, one per colour frame
+    ir.mp4             the infrared intensity video (cloth bright, table dark); optional
+    timestamps.csv     "frame,time_s" per frame
+    ground_truth.json  synthetic recordings only: the true events (read by tests and benchmarks only)
+
+A RealSense recording becomes one by writing its colour frames to rgb.mp4, its depth frames to
+depth.npz (or depth/*.png) and its camera intrinsics to camera.json; `write_camera_json` documents
+the keys. `open_video` reads a plain video file when only tracking is wanted.
+
+Writing is atomic: `RecordingWriter` fills a hidden temporary folder beside the target and renames
+it into place only when every stream is complete, so an interrupted write never leaves a folder
+that looks like a recording.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator
+
+import cv2
+import numpy as np
+
+FORMAT = "handfold-recording"
+VERSION = 1
+GROUND_TRUTH = "ground_truth.json"
+
+
+class RecordingError(ValueError):
+    """A recording folder or video that cannot be read as one; the message says what is wrong."""
+
+
+def write_json_atomic(path: Path, data: dict) -> None:
+    """Write JSON to `path` through a temporary file and a rename (never a half-written file)."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(data, f, indent=1)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+# ---------------------------------------------------------------------- camera
+@dataclass(frozen=True)
+class CameraInfo:
+    """The `camera.json` of a recording: enough to crop, mask and convert pixels to the table."""
+
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    depth_scale: float
+    distance: float
+    x: float = 0.0
+    y: float = 0.0
+    yaw: float = 0.0
+    table_size: float = 0.40
+    workspace_crop: tuple[int, int, int] | None = None  # (u0, v0, size) in pixels
+    ir_threshold: int = 30
+
+    @staticmethod
+    def from_camera(camera) -> "CameraInfo":
+        """From a `handfold.world.Camera` (what the synthetic recordings use)."""
+        c = camera.config
+        return CameraInfo(width=c.image_width, height=c.image_height, fx=c.fx, fy=c.fy, cx=c.cx, cy=c.cy,
+                          depth_scale=c.depth_scale, distance=c.distance, x=c.x, y=c.y, yaw=c.yaw,
+                          table_size=camera.table.size, workspace_crop=tuple(camera.workspace_crop()))
+
+    def to_camera(self):
+        """A `handfold.world.Camera` with these intrinsics and pose (no sensor noise)."""
+        from .world.config import CameraConfig, TableConfig
+        from .world.camera import Camera
+
+        config = CameraConfig(image_width=self.width, image_height=self.height, fx=self.fx, fy=self.fy,
+                              cx=self.cx, cy=self.cy, distance=self.distance, x=self.x, y=self.y,
+                              yaw=self.yaw, depth_scale=self.depth_scale, depth_noise=0.0, ir_noise=0.0)
+        return Camera(config, TableConfig(size=self.table_size))
+
+    def to_dict(self) -> dict:
+        d = dict(self.__dict__)
+        d["workspace_crop"] = None if self.workspace_crop is None else list(self.workspace_crop)
+        return d
+
+    @staticmethod
+    def from_dict(data: dict) -> "CameraInfo":
+        required = ("width", "height", "fx", "fy", "cx", "cy", "depth_scale", "distance")
+        missing = [k for k in required if k not in data]
+        if missing:
+            raise RecordingError(f"camera.json lacks {missing}; it needs {list(required)}")
+        known = set(CameraInfo.__dataclass_fields__)
+        unknown = set(data) - known
+        if unknown:
+            raise RecordingError(f"camera.json has unknown keys {sorted(unknown)}")
+        values = dict(data)
+        for k in ("width", "height", "ir_threshold"):
+            if k in values:
+                values[k] = int(values[k])
+        for k in ("fx", "fy", "cx", "cy", "depth_scale", "distance", "x", "y", "yaw", "table_size"):
+            if k in values:
+                v = float(values[k])
+                if not math.isfinite(v):
+                    raise RecordingError(f"camera.json: {k} must be finite, got {data[k]!r}")
+                values[k] = v
+        if values["width"] <= 0 or values["height"] <= 0 or values["fx"] <= 0 or values["fy"] <= 0:
+            raise RecordingError("camera.json: width, height, fx and fy must be positive")
+        if values["depth_scale"] <= 0:
+            raise RecordingError("camera.json: depth_scale must be positive (metres per depth unit)")
+        if values.get("workspace_crop") is not None:
+            crop = tuple(int(v) for v in values["workspace_crop"])
+            if len(crop) != 3 or crop[2] <= 0:
+                raise RecordingError(f"camera.json: workspace_crop must be [u0, v0, size], got {data['workspace_crop']}")
+            values["workspace_crop"] = crop
+        return CameraInfo(**values)
+
+    def crop(self) -> tuple[int, int, int]:
+        """The workspace square (u0, v0, size); computed from the table and pose if not stored."""
+        if self.workspace_crop is not None:
+            return self.workspace_crop
+        return self.to_camera().workspace_crop()
+
+
+def write_camera_json(folder: Path, info: CameraInfo) -> None:
+    """Write `camera.json` into a recording folder."""
+    write_json_atomic(Path(folder) / "camera.json", info.to_dict())
+
+
+# ---------------------------------------------------------------------- writer
+class _VideoEncoder:
+    """H.264 (libx264, through imageio-ffmpeg's bundled ffmpeg) video writer; OpenCV reads it back."""
+
+    def __init__(self, path: Path, size: tuple[int, int], fps: float, crf: int, gray: bool) -> None:
+        try:
+            import imageio_ffmpeg
+        except ImportError as err:  # pinned in requirements.txt
+            raise RuntimeError("writing recordings needs imageio-ffmpeg (pip install imageio-ffmpeg)") from err
+        self.gray = gray
+        self._gen = imageio_ffmpeg.write_frames(
+            str(path), size, fps=fps, codec="libx264", pix_fmt_in="gray" if gray else "rgb24",
+            pix_fmt_out="yuv420p", macro_block_size=2, ffmpeg_log_level="error",
+            output_params=["-crf", str(crf), "-preset", "medium", "-threads", "1"])
+        self._gen.send(None)
+
+    def write(self, frame: np.ndarray) -> None:
+        self._gen.send(np.ascontiguousarray(frame))
+
+    def close(self) -> None:
+        if self._gen is not None:
+            self._gen.close()
+            self._gen = None
+
+
+class RecordingWriter:
+    """Writes a recording folder frame by frame; `close()` makes it appear, atomically.
+
+    RGB and IR are H.264 videos (constant quality `crf`); depth is kept for every `depth_every`-th
+    frame (a depth camera may run slower than the colour one) and stored losslessly as uint16
+    frame-to-frame differences in `depth.npz`, which a still scene compresses to almost nothing.
+    Use it as a context manager: leaving the block by an exception removes the partial output.
+    """
+
+    def __init__(self, path: str | Path, camera: CameraInfo, fps: float, overwrite: bool = False,
+                 depth_every: int = 1, rgb_crf: int = 20, ir_crf: int = 16) -> None:
+        self.path = Path(path)
+        if self.path.exists() and not overwrite:
+            raise FileExistsError(f"{self.path} already exists; pass overwrite=True (or --overwrite) to replace it")
+        parent = self.path.parent
+        if not parent.is_dir():
+            raise FileNotFoundError(f"the folder {parent} for the recording does not exist")
+        if not os.access(parent, os.W_OK):
+            raise PermissionError(f"cannot write into {parent}")
+        if not (math.isfinite(fps) and fps > 0):
+            raise ValueError(f"fps must be positive, got {fps}")
+        if not (isinstance(depth_every, int) and depth_every >= 1):
+            raise ValueError(f"depth_every must be an integer >= 1, got {depth_every!r}")
+        self.camera = camera
+        self.fps = float(fps)
+        self.depth_every = depth_every
+        self.closed = False
+        self.tmp = Path(tempfile.mkdtemp(dir=parent, prefix=f".{self.path.name}.partial-"))
+        size = (camera.width, camera.height)
+        self._rgb: _VideoEncoder | None = None
+        self._ir: _VideoEncoder | None = None
+        try:
+            self._rgb = _VideoEncoder(self.tmp / "rgb.mp4", size, self.fps, rgb_crf, gray=False)
+            self._ir = _VideoEncoder(self.tmp / "ir.mp4", size, self.fps, ir_crf, gray=True)
+        except BaseException:
+            self.abort()
+            raise
+        self._depth: list[np.ndarray] = []
+        self._depth_index: list[int] = []
+        self._times: list[float] = []
+
+    @property
+    def n_frames(self) -> int:
+        return len(self._times)
+
+    def add(self, rgb: np.ndarray, depth_units: np.ndarray, ir: np.ndarray, time_s: float | None = None) -> None:
+        """Append one frame: RGB uint8 (H, W, 3), depth uint16 (H, W), IR uint8 (H, W)."""
+        if self.closed:
+            raise RuntimeError("this recording is closed")
+        h, w = self.camera.height, self.camera.width
+        if rgb.shape != (h, w, 3) or rgb.dtype != np.uint8:
+            raise ValueError(f"rgb must be uint8 of shape {(h, w, 3)}, got {rgb.dtype} {rgb.shape}")
+        if depth_units.shape != (h, w) or depth_units.dtype != np.uint16:
+            raise ValueError(f"depth must be uint16 of shape {(h, w)}, got {depth_units.dtype} {depth_units.shape}")
+        if ir.shape != (h, w) or ir.dtype != np.uint8:
+            raise ValueError(f"ir must be uint8 of shape {(h, w)}, got {ir.dtype} {ir.shape}")
+        self._rgb.write(rgb)
+        self._ir.write(ir)
+        if self.n_frames % self.depth_every == 0:
+            self._depth.append(depth_units.copy())
+            self._depth_index.append(self.n_frames)
+        self._times.append(self.n_frames / self.fps if time_s is None else float(time_s))
+
+    def close(self, metadata: dict | None = None, ground_truth: dict | None = None) -> Path:
+        """Finish every stream and move the folder into place; returns its path."""
+        if self.closed:
+            raise RuntimeError("this recording is already closed")
+        if not self._times:
+            self.abort()
+            raise ValueError("a recording needs at least one frame")
+        try:
+            self._rgb.close()
+            self._ir.close()
+            depth = np.stack(self._depth).astype(np.int32)
+            delta = np.diff(depth, axis=0, prepend=0).astype(np.int16)
+            np.savez_compressed(self.tmp / "depth.npz", depth_delta=delta,
+                                frame_index=np.asarray(self._depth_index, dtype=np.int64))
+            lines = ["frame,time_s"] + [f"{i},{t:.6f}" for i, t in enumerate(self._times)]
+            (self.tmp / "timestamps.csv").write_text("\n".join(lines) + "\n")
+            write_camera_json(self.tmp, self.camera)
+            if ground_truth is not None:
+                write_json_atomic(self.tmp / GROUND_TRUTH, ground_truth)
+            info = {"format": FORMAT, "version": VERSION, "frames": self.n_frames, "fps": self.fps,
+                    "depth_frames": len(self._depth_index), "depth_every": self.depth_every,
+                    "streams": {"rgb": "rgb.mp4", "depth": "depth.npz", "ir": "ir.mp4",
+                                "timestamps": "timestamps.csv"},
+                    "source": metadata or {}}
+            write_json_atomic(self.tmp / "recording.json", info)
+            os.chmod(self.tmp, 0o755)
+            old = None
+            if self.path.exists():  # keep the old recording until the new one is in place
+                old = self.path.with_name(f".{self.path.name}.old-{os.getpid()}")
+                os.replace(self.path, old)
+            os.replace(self.tmp, self.path)
+            if old is not None:
+                shutil.rmtree(old, ignore_errors=True)
+        except BaseException:
+            self.abort()
+            raise
+        self.closed = True
+        return self.path
+
+    def abort(self) -> None:
+        """Drop everything written so far."""
+        for encoder in (self._rgb, self._ir):
+            if encoder is not None:
+                try:
+                    encoder.close()
+                except Exception:  # the partial output is being discarded anyway
+                    pass
+        shutil.rmtree(self.tmp, ignore_errors=True)
+        self.closed = True
+
+    def __enter__(self) -> "RecordingWriter":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is not None and not self.closed:
+            self.abort()
+        elif not self.closed:
+            self.close()
+
+
+# ---------------------------------------------------------------------- reader
+def _read_video(path: Path, gray: bool = False) -> np.ndarray:
+    """Every frame of a video file as an array (T, H, W, 3) RGB uint8, or (T, H, W) for `gray`."""
+    if not path.exists():
+        raise RecordingError(f"video {path} does not exist")
+    if path.stat().st_size == 0:
+        raise RecordingError(f"video {path} is empty (0 bytes)")
+    cap = cv2.VideoCapture(str(path))
+    if not cap.isOpened():
+        raise RecordingError(f"cannot open video {path}: corrupt, or a codec OpenCV lacks")
+    frames = []
+    try:
+        while True:
+            ok, frame = cap.read()
+            if not ok:
+                break
+            frames.append(frame[:, :, 0] if gray else frame[:, :, ::-1])
+    finally:
+        cap.release()
+    if not frames:
+        raise RecordingError(f"video {path} has no readable frames (corrupt or empty)")
+    return np.ascontiguousarray(np.stack(frames))
+
+
+class VideoFrames:
+    """An RGB-only video (a plain file a user filmed), for tracking alone."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self.rgb = _read_video(self.path)
+        cap = cv2.VideoCapture(str(self.path))
+        fps = cap.get(cv2.CAP_PROP_FPS)
+        cap.release()
+        self.fps = float(fps) if fps and math.isfinite(fps) and fps > 0 else 30.0
+        self.timestamps = np.arange(len(self.rgb)) / self.fps
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.rgb)
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        return self.rgb.shape[1], self.rgb.shape[2]
+
+
+def open_video(path: str | Path) -> VideoFrames:
+    """Read a plain video file (any format OpenCV reads) for tracking; RGB only."""
+    return VideoFrames(path)
+
+
+class Recording:
+    """A recording folder, loaded: RGB frames, depth (metres), IR, timestamps and the camera."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        if not self.path.is_dir():
+            raise RecordingError(f"{self.path} is not a recording folder (no such directory)")
+        cam = self.path / "camera.json"
+        if not cam.exists():
+            raise RecordingError(f"{self.path} has no camera.json (intrinsics and depth scale are needed)")
+        try:
+            self.camera = CameraInfo.from_dict(json.loads(cam.read_text()))
+        except json.JSONDecodeError as err:
+            raise RecordingError(f"{cam} is not valid JSON: {err}") from err
+        meta = self.path / "recording.json"
+        self.info = json.loads(meta.read_text()) if meta.exists() else {}
+        self.rgb = _read_video(self.path / "rgb.mp4")
+        self.depth_units = self._load_depth()
+        ir_path = self.path / "ir.mp4"
+        self.ir = _read_video(ir_path, gray=True) if ir_path.exists() else None
+        self.timestamps = self._load_timestamps()
+        n = len(self.rgb)
+        lengths = {"rgb": n, "timestamps": len(self.timestamps)}
+        if self.ir is not None:
+            lengths["ir"] = len(self.ir)
+        if "frames" in self.info:
+            lengths["recording.json"] = int(self.info["frames"])
+        if len(set(lengths.values())) != 1:
+            raise RecordingError(f"{self.path}: the streams disagree on the number of frames: {lengths}")
+        if self.depth_frame_index.size and (self.depth_frame_index[0] < 0 or self.depth_frame_index[-1] >= n):
+            raise RecordingError(f"{self.path}: depth frames refer to colour frames beyond the video's {n}")
+        h, w = self.rgb.shape[1:3]
+        if (w, h) != (self.camera.width, self.camera.height) or self.depth_units.shape[1:] != (h, w):
+            raise RecordingError(f"{self.path}: frame sizes disagree with camera.json "
+                                 f"({self.camera.width}x{self.camera.height}): rgb {w}x{h}, "
+                                 f"depth {self.depth_units.shape[2]}x{self.depth_units.shape[1]}")
+
+    def _load_depth(self) -> np.ndarray:
+        npz = self.path / "depth.npz"
+        folder = self.path / "depth"
+        index = None
+        if npz.exists():
+            try:
+                with np.load(npz, allow_pickle=False) as data:
+                    if "depth" in data:
+                        depth = data["depth"]
+                    elif "depth_delta" in data:
+                        depth = np.cumsum(data["depth_delta"].astype(np.int32), axis=0)
+                        if depth.min(initial=0) < 0 or depth.max(initial=0) > 65535:
+                            raise RecordingError(f"{npz}: depth_delta does not add up to uint16 depth")
+                        depth = depth.astype(np.uint16)
+                    else:
+                        raise RecordingError(f"{npz} holds neither 'depth' nor 'depth_delta'")
+                    if "frame_index" in data:
+                        index = data["frame_index"].astype(np.int64)
+            except RecordingError:
+                raise
+            except Exception as err:
+                raise RecordingError(f"{npz} cannot be read (truncated or corrupt?): {err}") from err
+        elif folder.is_dir():
+            files = sorted(folder.glob("*.png"))
+            if not files:
+                raise RecordingError(f"{folder} holds no PNG depth frames")
+            depth = np.stack([cv2.imread(str(f), cv2.IMREAD_UNCHANGED) for f in files])
+        else:
+            raise RecordingError(f"{self.path} has no depth stream (depth.npz or depth/*.png)")
+        if depth.ndim != 3 or depth.dtype != np.uint16:
+            raise RecordingError(f"depth must be uint16 frames (T, H, W), got {depth.dtype} {depth.shape}")
+        if index is None:
+            index = np.arange(len(depth))
+        if index.shape != (len(depth),) or (index.size > 1 and np.any(np.diff(index) <= 0)):
+            raise RecordingError("depth frame_index must give one increasing colour-frame index per depth frame")
+        self.depth_frame_index = index
+        return depth
+
+    def _load_timestamps(self) -> np.ndarray:
+        path = self.path / "timestamps.csv"
+        if not path.exists():
+            fps = float(self.info.get("fps", 30.0))
+            return np.arange(len(self.rgb)) / fps
+        rows = path.read_text().strip().splitlines()[1:]
+        try:
+            times = np.array([float(r.split(",")[1]) for r in rows])
+        except (IndexError, ValueError) as err:
+            raise RecordingError(f"{path} must have lines 'frame,time_s': {err}") from err
+        if times.size > 1 and np.any(np.diff(times) <= 0):
+            raise RecordingError(f"{path}: timestamps must increase")
+        return times
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.rgb)
+
+    @property
+    def fps(self) -> float:
+        if len(self.timestamps) > 1:
+            return float(1.0 / np.median(np.diff(self.timestamps)))
+        return float(self.info.get("fps", 30.0))
+
+    def depth_index_near(self, frame: int, within: tuple[int, int] | None = None) -> int | None:
+        """Index into the depth stream of the depth frame nearest colour frame `frame`.
+
+        With `within` = [start, end) only depth frames taken in that colour-frame interval count;
+        None when there is none.
+        """
+        idx = self.depth_frame_index
+        ok = np.ones(idx.shape, dtype=bool) if within is None else (idx >= within[0]) & (idx < within[1])
+        if not ok.any():
+            return None
+        cand = np.flatnonzero(ok)
+        return int(cand[np.argmin(np.abs(idx[cand] - frame))])
+
+    def depth(self, index: int) -> np.ndarray:
+        """Depth frame `index` of the depth stream in metres (NaN where the sensor had no reading)."""
+        units = self.depth_units[index]
+        d = units.astype(np.float32) * np.float32(self.camera.depth_scale)
+        d[units == 0] = np.nan
+        return d
+
+    def frames(self) -> Iterator[np.ndarray]:
+        """The RGB frames in order."""
+        yield from self.rgb
+
+    def has_ground_truth(self) -> bool:
+        return (self.path / GROUND_TRUTH).exists()
+
+
+def open_recording(path: str | Path) -> Recording:
+    """Load a recording folder; raises RecordingError saying what is missing or inconsistent."""
+    return Recording(path)
+
+
+def load_ground_truth(path: str | Path) -> dict:
+    """The synthetic ground truth of a recording. For tests and benchmarks only: the pipeline's
+    stages infer everything from the camera streams and must never call this."""
+    gt = Path(path) / GROUND_TRUTH
+    if not gt.exists():
+        raise RecordingError(f"{path} has no {GROUND_TRUTH} (only synthetic recordings have one)")
+    return json.loads(gt.read_text())

@@ -1,0 +1,443 @@
+"""From a hand video to pick-and-place actions: MediaPipe Hands, the pinch signal, still frames.
+
+The paper's first stage. For every frame MediaPipe Hands (legacy API, tracking mode) finds the hand's
+21 landmarks; the pinch signal is the thumb-tip (4) to index-tip (8) distance divided by the hand's
+own size (wrist 0 to middle knuckle 9), so it does not depend on how far the hand is from the
+camera. A grasp starts when the signal stays below `grasp_threshold` for `debounce` frames and ends
+when it stays above `release_threshold` as long (hysteresis: a flicker in between is ignored). The
+pick is the midpoint of the two tips when the pinch closes and the place is the midpoint when it
+opens, as in the paper. The observation before an action is the last still frame (no hand, the image
+not changing) before the grasp; the one after is the first still frame after the release; both keep
+`observation_margin` frames away from the ends of their still interval, where an arm just outside
+MediaPipe's reach may still be moving at the border.
+
+Nothing here imports torch, and nothing reads a synthetic recording's ground truth.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Iterable
+
+import cv2
+import numpy as np
+
+THUMB_TIP, INDEX_TIP, WRIST, MIDDLE_MCP = 4, 8, 0, 9
+
+
+class TrackingError(ValueError):
+    """The video cannot give an episode (no hand at all, no complete action); says why."""
+
+
+class TrackingWarning(UserWarning):
+    """Something in the video needed a judgement call (two hands, an action dropped, ...)."""
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Tracker parameters; the defaults are the measured ones.
+
+    `mode` "normalized" thresholds the tip distance divided by hand size; "pixels" thresholds the raw
+    tip distance in pixels of a 640-wide image, like the paper's code (30 px), for comparison.
+
+    Thresholds: on five recordings with unseen seeds and hands (two left), a grasp below 0.65 and a
+    release above 0.80 (2 frames each) found 51/51 true actions with one spurious one; 0.45 / 0.72
+    (DESIGN.md's starting point) missed a third of the grasps, since MediaPipe reads some pinches
+    as 0.45-0.6. `still_difference` is the largest block-mean grey-level change between frames
+    (an H.264 still scene reads < 0.1, a moving arm at the border > 10). The pick and place offsets
+    (see `pinch_point`) were fitted by `benchmarks/tracking.py --fit-offset` on the 10 shipped
+    training recordings (83 actions) and measured on the 5 validation and 5 fresh recordings.
+    """
+
+    input_width: int = 320
+    input_height: int = 240
+    model_complexity: int = 1
+    min_detection_confidence: float = 0.5
+    min_tracking_confidence: float = 0.5
+    mode: str = "normalized"
+    grasp_threshold: float = 0.65
+    release_threshold: float = 0.80
+    pixel_grasp_threshold: float = 30.0
+    pixel_release_threshold: float = 45.0
+    debounce: int = 2
+    bridge_gap: int = 4
+    still_difference: float = 1.5
+    still_min_frames: int = 6
+    observation_margin: int = 2
+    pick_offset: float = -0.062
+    place_offset: float = -0.137
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("normalized", "pixels"):
+            raise ValueError(f"mode must be 'normalized' or 'pixels', got {self.mode!r}")
+        lo, hi = self.thresholds
+        if not lo < hi:
+            raise ValueError(f"the grasp threshold ({lo}) must lie below the release threshold ({hi})")
+        if self.debounce < 1 or self.bridge_gap < 0 or self.still_min_frames < 1 or self.observation_margin < 0:
+            raise ValueError("debounce and still_min_frames must be >= 1, bridge_gap and observation_margin >= 0")
+        if self.observation_margin >= self.still_min_frames:
+            raise ValueError("observation_margin must be smaller than still_min_frames")
+
+    @property
+    def thresholds(self) -> tuple[float, float]:
+        if self.mode == "pixels":
+            return self.pixel_grasp_threshold, self.pixel_release_threshold
+        return self.grasp_threshold, self.release_threshold
+
+
+# --------------------------------------------------------------------------- per frame
+@dataclass
+class HandTrack:
+    """What MediaPipe saw, per frame: landmarks in the video's pixels (NaN where no hand)."""
+
+    landmarks: np.ndarray  # (T, 21, 2) u, v in video pixels
+    detected: np.ndarray  # (T,) bool: MediaPipe returned a hand (before bridging)
+    hands: np.ndarray  # (T,) int: how many hands MediaPipe returned
+    score: np.ndarray  # (T,) handedness confidence of the tracked hand (NaN where none)
+    motion: np.ndarray  # (T,) largest block-mean grey-level change from the previous frame
+    image_size: tuple[int, int]  # (height, width) of the video
+    bridged: np.ndarray | None = None  # (T,) bool: landmarks filled in across a short gap
+
+    def __post_init__(self) -> None:
+        if self.bridged is None:
+            self.bridged = np.zeros(len(self.detected), dtype=bool)
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.detected)
+
+    @property
+    def present(self) -> np.ndarray:
+        """Frames with landmarks (detected or bridged)."""
+        return ~np.isnan(self.landmarks[:, 0, 0])
+
+
+def _frame_motion(prev: np.ndarray | None, frame: np.ndarray) -> tuple[float, np.ndarray]:
+    """Image change from the previous frame: the largest mean absolute grey-level difference over
+    blocks of ~1/20 of the image, so an arm moving at the border counts as much as one in the middle."""
+    grey = cv2.cvtColor(frame, cv2.COLOR_RGB2GRAY) if frame.ndim == 3 else frame
+    small = cv2.resize(grey, (160, 120), interpolation=cv2.INTER_AREA).astype(np.float32)
+    if prev is None:
+        return math.inf, small
+    blocks = cv2.resize(np.abs(small - prev), (20, 15), interpolation=cv2.INTER_AREA)
+    return float(blocks.max()), small
+
+
+def _pinch_value(lm: np.ndarray, config: TrackerConfig, width: int) -> float:
+    tips = np.linalg.norm(lm[THUMB_TIP] - lm[INDEX_TIP])
+    if config.mode == "pixels":
+        return float(tips * 640.0 / width)
+    size = np.linalg.norm(lm[WRIST] - lm[MIDDLE_MCP])
+    return float(tips / size) if size > 1e-6 else math.nan
+
+
+def select_hand(candidates: list[np.ndarray], previous: np.ndarray | None, config: TrackerConfig,
+                width: int) -> int:
+    """Which of several detected hands to follow: the one nearest the last tracked hand's wrist,
+    or, with nothing to follow, the one closest to a pinch."""
+    if len(candidates) == 1:
+        return 0
+    if previous is not None:
+        return int(np.argmin([np.linalg.norm(c[WRIST] - previous[WRIST]) for c in candidates]))
+    return int(np.argmin([_pinch_value(c, config, width) for c in candidates]))
+
+
+def track_hands(frames: Iterable[np.ndarray], config: TrackerConfig | None = None, n_frames: int | None = None,
+                progress: bool = False) -> HandTrack:
+    """Run MediaPipe Hands over RGB frames (uint8, H x W x 3) and return the followed hand's landmarks.
+
+    MediaPipe is skipped on frames that are still and follow a frame without a hand (nothing there
+    to find, and it saves a third of the time on a demonstration video).
+    """
+    import mediapipe as mp  # imported here so that importing this module stays light
+    from tqdm import tqdm
+
+    config = config or TrackerConfig()
+    landmarks, detected, hands_n, scores, motion = [], [], [], [], []
+    prev_small, prev_lm, had_hand = None, None, False
+    size = None
+    two_hands = 0
+    with mp.solutions.hands.Hands(static_image_mode=False, max_num_hands=2,
+                                  model_complexity=config.model_complexity,
+                                  min_detection_confidence=config.min_detection_confidence,
+                                  min_tracking_confidence=config.min_tracking_confidence) as hands:
+        for frame in tqdm(frames, total=n_frames, desc="tracking", unit="frame", disable=not progress):
+            frame = np.asarray(frame)
+            if frame.ndim != 3 or frame.shape[2] != 3 or frame.dtype != np.uint8:
+                raise ValueError(f"frames must be RGB uint8 (H, W, 3), got {frame.dtype} {frame.shape}")
+            if size is None:
+                size = frame.shape[:2]
+            elif frame.shape[:2] != size:
+                raise ValueError(f"frame size changed from {size} to {frame.shape[:2]}")
+            diff, prev_small = _frame_motion(prev_small, frame)
+            motion.append(diff)
+            lm, n, score = None, 0, math.nan
+            if had_hand or diff >= config.still_difference:
+                h, w = size
+                small = frame if (w, h) == (config.input_width, config.input_height) else cv2.resize(
+                    frame, (config.input_width, config.input_height), interpolation=cv2.INTER_AREA)
+                result = hands.process(np.ascontiguousarray(small))
+                if result.multi_hand_landmarks:
+                    cands = [np.array([[p.x * w - 0.5, p.y * h - 0.5] for p in hl.landmark])
+                             for hl in result.multi_hand_landmarks]
+                    n = len(cands)
+                    pick = select_hand(cands, prev_lm, config, w)
+                    lm = cands[pick]
+                    score = float(result.multi_handedness[pick].classification[0].score)
+                    two_hands += n > 1
+            had_hand = lm is not None
+            prev_lm = lm if lm is not None else prev_lm
+            landmarks.append(lm if lm is not None else np.full((21, 2), np.nan))
+            detected.append(lm is not None)
+            hands_n.append(n)
+            scores.append(score)
+    if size is None:
+        raise TrackingError("the video has no frames")
+    if two_hands:
+        warnings.warn(f"two hands were in view in {two_hands} frames; following the one that pinches "
+                      "(nearest the previously tracked hand)", TrackingWarning, stacklevel=2)
+    track = HandTrack(np.stack(landmarks), np.array(detected), np.array(hands_n), np.array(scores),
+                      np.array(motion), tuple(size))
+    return bridge_gaps(track, config.bridge_gap)
+
+
+def bridge_gaps(track: HandTrack, max_gap: int) -> HandTrack:
+    """Fill gaps of at most `max_gap` frames without a hand between two tracked frames (linearly)."""
+    lm = track.landmarks.copy()
+    present = ~np.isnan(lm[:, 0, 0])
+    bridged = np.zeros(len(lm), dtype=bool)
+    idx = np.flatnonzero(present)
+    for a, b in zip(idx[:-1], idx[1:]):
+        gap = b - a - 1
+        if 0 < gap <= max_gap:
+            for k in range(1, gap + 1):
+                t = k / (gap + 1)
+                lm[a + k] = (1 - t) * lm[a] + t * lm[b]
+                bridged[a + k] = True
+    return HandTrack(lm, track.detected, track.hands, track.score, track.motion, track.image_size, bridged)
+
+
+# --------------------------------------------------------------------------- events
+def pinch_signal(track: HandTrack, config: TrackerConfig | None = None) -> np.ndarray:
+    """Per frame: tip distance over hand size ("normalized") or in 640-wide pixels ("pixels"); NaN: no hand."""
+    config = config or TrackerConfig()
+    width = track.image_size[1]
+    return np.array([_pinch_value(lm, config, width) if not np.isnan(lm[0, 0]) else math.nan
+                     for lm in track.landmarks])
+
+
+@dataclass(frozen=True)
+class PinchEvent:
+    """One grasp: the frame the pinch closed and the frame it opened (None: the video ended first)."""
+
+    close: int
+    open: int | None
+
+
+def detect_pinches(signal: np.ndarray, grasp: float, release: float, debounce: int = 2) -> list[PinchEvent]:
+    """Grasp/release events by hysteresis: closed after `debounce` frames below `grasp`, open again
+    after `debounce` frames above `release`. Frames without a hand (NaN) neither close nor open."""
+    events: list[PinchEvent] = []
+    closed, run, start, close_frame = False, 0, 0, 0
+    for k, value in enumerate(signal):
+        if math.isnan(value):
+            run = 0
+            continue
+        crossing = value > release if closed else value < grasp
+        if crossing:
+            if run == 0:
+                start = k
+            run += 1
+            if run >= debounce:
+                if closed:
+                    events.append(PinchEvent(close_frame, start))
+                else:
+                    close_frame = start
+                closed, run = not closed, 0
+        else:
+            run = 0
+    if closed:
+        events.append(PinchEvent(close_frame, None))
+    return events
+
+
+def still_runs(track: HandTrack, threshold: float, min_frames: int) -> list[tuple[int, int]]:
+    """[start, end) intervals of >= `min_frames` frames with no hand and almost no image change."""
+    still = (~track.present) & (track.hands == 0) & (track.motion < threshold)
+    if len(still):
+        still[0] = not track.present[0] and track.hands[0] == 0  # nothing to compare the first frame with
+    runs, start = [], None
+    for k, s in enumerate(np.append(still, False)):
+        if s and start is None:
+            start = k
+        elif not s and start is not None:
+            if k - start >= min_frames:
+                runs.append((start, k))
+            start = None
+    return runs
+
+
+# --------------------------------------------------------------------------- episode
+@dataclass
+class Step:
+    """One pick-and-place the tracker extracted (pixels (u, v) of the video; frames indices)."""
+
+    pick: list[float]
+    place: list[float]
+    grasp_frame: int  # the pinch closed (first frame of the closed run)
+    release_frame: int  # the pinch opened (first frame of the open run)
+    pick_frame: int  # the frames whose landmarks gave pick and place
+    place_frame: int
+    observation_before: int | None
+    observation_after: int | None
+    before_interval: list[int] | None
+    after_interval: list[int] | None
+    confidence: float
+
+    @property
+    def complete(self) -> bool:
+        return self.observation_before is not None and self.observation_after is not None
+
+
+@dataclass
+class Episode:
+    """What tracking extracted from one recording (DESIGN.md contract), saved as JSON."""
+
+    recording: str
+    image_size: list[int]  # (height, width)
+    steps: list[Step]
+    still_intervals: list[list[int]]
+    config: dict
+    warnings: list[str] = field(default_factory=list)
+    n_frames: int = 0
+
+    def complete_steps(self) -> list[Step]:
+        """The steps that have both observations (what a dataset can use)."""
+        return [s for s in self.steps if s.complete]
+
+    def to_dict(self) -> dict:
+        return {"format": "handfold-episode", "version": 1, **asdict(self)}
+
+    @staticmethod
+    def from_dict(data: dict) -> "Episode":
+        if data.get("format") != "handfold-episode":
+            raise ValueError("not a handfold episode (missing format: handfold-episode)")
+        fields_ = {k: v for k, v in data.items() if k not in ("format", "version")}
+        fields_["steps"] = [Step(**s) for s in fields_["steps"]]
+        return Episode(**fields_)
+
+    def save(self, path: str | Path) -> Path:
+        from .recording import write_json_atomic
+
+        path = Path(path)
+        write_json_atomic(path, self.to_dict())
+        return path
+
+    @staticmethod
+    def load(path: str | Path) -> "Episode":
+        return Episode.from_dict(json.loads(Path(path).read_text()))
+
+
+def pinch_point(landmarks: np.ndarray, offset: float = 0.0) -> np.ndarray:
+    """Where the pads meet: the thumb-index tip midpoint, moved `offset` hand sizes along the hand.
+
+    MediaPipe reads a pinched index finger as less curled than it is, so the tips land too far out
+    along the hand; the offset (negative: back towards the wrist) is measured against ground truth
+    by `benchmarks/tracking.py --fit-offset` (one for the pick, one for the place: the hand closes
+    and opens differently), in units of the hand's own size (wrist to middle knuckle), so it holds
+    for any hand scale, direction and image size.
+    """
+    lm = np.asarray(landmarks, dtype=float)
+    mid = (lm[THUMB_TIP] + lm[INDEX_TIP]) / 2
+    return mid + offset * (lm[MIDDLE_MCP] - lm[WRIST])
+
+
+def _tip_midpoint(track: HandTrack, frame: int, offset: float) -> np.ndarray:
+    return pinch_point(track.landmarks[frame], offset)
+
+
+def _event_landmark_frame(track: HandTrack, frame: int, direction: int, limit: int = 3) -> int:
+    """The nearest frame to `frame` (searching `direction`) with landmarks, within `limit` frames."""
+    for k in range(limit + 1):
+        f = frame + direction * k
+        if 0 <= f < track.n_frames and track.present[f]:
+            return f
+    return frame
+
+
+def extract_episode(track: HandTrack, config: TrackerConfig | None = None, recording: str = "") -> Episode:
+    """Turn a hand track into an Episode: events, pick/place pixels, observation frames, confidence."""
+    config = config or TrackerConfig()
+    notes: list[str] = []
+
+    def warn(msg: str) -> None:
+        notes.append(msg)
+        warnings.warn(msg, TrackingWarning, stacklevel=3)
+
+    if not track.detected.any():
+        raise TrackingError(f"no hand was found in any of the {track.n_frames} frames "
+                            "(is the hand in view, lit, and the video the right way up?)")
+    signal = pinch_signal(track, config)
+    grasp, release = config.thresholds
+    events = detect_pinches(signal, grasp, release, config.debounce)
+    runs = still_runs(track, config.still_difference, config.still_min_frames)
+    steps: list[Step] = []
+    for i, ev in enumerate(events):
+        if ev.open is None:
+            warn(f"the video ends during a grasp (closed at frame {ev.close}); that action is dropped")
+            continue
+        close_f = _event_landmark_frame(track, ev.close, +1)
+        # the place is read where the pinch last held firmly (below the grasp threshold), before
+        # the opening fingers drag the tips' midpoint away
+        held = np.flatnonzero(signal[ev.close:ev.open] < grasp)
+        open_f = _event_landmark_frame(track, ev.close + int(held[-1]) if held.size else ev.open - 1, -1)
+        pick = _tip_midpoint(track, close_f, config.pick_offset)
+        place = _tip_midpoint(track, open_f, config.place_offset)
+        prev_release = events[i - 1].open if i > 0 and events[i - 1].open is not None else -1
+        next_grasp = events[i + 1].close if i + 1 < len(events) else track.n_frames
+        before = [r for r in runs if r[1] <= ev.close and r[0] > prev_release]
+        after = [r for r in runs if r[0] >= ev.open and r[1] <= next_grasp]
+        if not before:
+            warn(f"action {len(steps) + 1} (grasp at frame {ev.close}) has no still, hand-free frame before it: "
+                 "the hand never left the view")
+        if not after:
+            warn(f"action {len(steps) + 1} (release at frame {ev.open}) has no still, hand-free frame after it: "
+                 "the hand never left the view")
+        window = slice(max(ev.close - config.debounce, 0), ev.open + config.debounce)
+        margin_close = np.nanmin(signal[ev.close:ev.open]) if ev.open > ev.close else math.nan
+        sep = (grasp - margin_close) / grasp if math.isfinite(margin_close) else 0.0
+        score = np.nanmean(track.score[window]) if np.isfinite(track.score[window]).any() else 0.0
+        bridged = float(np.mean(track.bridged[ev.close:ev.open])) if ev.open > ev.close else 0.0
+        confidence = float(np.clip(score, 0, 1) * np.clip(0.5 + sep, 0, 1) * (1 - 0.5 * bridged))
+        steps.append(Step(pick=[float(v) for v in pick], place=[float(v) for v in place],
+                          grasp_frame=int(ev.close), release_frame=int(ev.open),
+                          pick_frame=int(close_f), place_frame=int(open_f),
+                          observation_before=int(before[-1][1] - 1 - config.observation_margin) if before else None,
+                          observation_after=int(after[0][0] + config.observation_margin) if after else None,
+                          before_interval=list(before[-1]) if before else None,
+                          after_interval=list(after[0]) if after else None,
+                          confidence=round(confidence, 4)))
+    if not steps:
+        raise TrackingError(f"the hand was tracked in {int(track.present.sum())} frames but no complete "
+                            f"pinch-and-release was found (thresholds {grasp} / {release}, mode {config.mode})")
+    return Episode(recording=recording, image_size=list(track.image_size), steps=steps,
+                   still_intervals=[list(r) for r in runs], config=asdict(config), warnings=notes,
+                   n_frames=track.n_frames)
+
+
+def track_recording(path: str | Path, config: TrackerConfig | None = None, progress: bool = False,
+                    max_frames: int | None = None) -> tuple[Episode, HandTrack]:
+    """Track a recording folder (or a plain video file): the Episode and the per-frame track."""
+    from .recording import Recording, open_video
+
+    path = Path(path)
+    source = Recording(path) if path.is_dir() else open_video(path)
+    frames = source.rgb if max_frames is None else source.rgb[:max_frames]
+    track = track_hands(frames, config, n_frames=len(frames), progress=progress)
+    return extract_episode(track, config, recording=str(path)), track
+
+

@@ -1,0 +1,136 @@
+"""Recording folders: round trip, atomic writes and clear errors for bad input."""
+
+import json
+
+import numpy as np
+import pytest
+
+from handfold.recording import (CameraInfo, RecordingError, RecordingWriter, load_ground_truth, open_recording,
+                                open_video)
+from handfold.world import Camera
+from handfold.world.config import CameraConfig
+
+SMALL = CameraConfig(image_width=64, image_height=48, fx=60.0, fy=60.0, cx=31.5, cy=23.5)
+
+
+def _frames(n, seed=0):
+    rng = np.random.default_rng(seed)
+    rgb = np.zeros((n, 48, 64, 3), np.uint8)
+    for k in range(n):  # a bright square moving over a dark background (compresses realistically)
+        rgb[k, 10:30, 5 + k:25 + k] = (200, 60, 40)
+    depth = (2800 - rng.integers(0, 40, size=(n, 48, 64))).astype(np.uint16)
+    ir = np.where(rgb[..., 0] > 0, 180, 12).astype(np.uint8)
+    return rgb, depth, ir
+
+
+def _write(path, n=12, depth_every=1, gt=None):
+    info = CameraInfo.from_camera(Camera(SMALL))
+    rgb, depth, ir = _frames(n)
+    with RecordingWriter(path, info, fps=15, depth_every=depth_every) as w:
+        for k in range(n):
+            w.add(rgb[k], depth[k], ir[k])
+        w.close(metadata={"kind": "test"}, ground_truth=gt)
+    return rgb, depth, ir
+
+
+def test_round_trip(tmp_path):
+    rgb, depth, ir = _write(tmp_path / "rec", gt={"actions": []})
+    rec = open_recording(tmp_path / "rec")
+    assert rec.n_frames == 12 and rec.rgb.shape == rgb.shape
+    assert np.array_equal(rec.depth_units, depth)  # depth is lossless
+    assert np.abs(rec.rgb.astype(int) - rgb).mean() < 4  # H.264 is close
+    assert np.array_equal(rec.ir > 30, ir > 30)  # the IR mask survives compression
+    assert rec.fps == pytest.approx(15, rel=1e-3)
+    assert rec.camera == CameraInfo.from_camera(Camera(SMALL))
+    d = rec.depth(0)
+    assert d.dtype == np.float32 and np.nanmax(np.abs(d - depth[0] * SMALL.depth_scale)) < 1e-6
+    assert load_ground_truth(tmp_path / "rec") == {"actions": []}
+
+
+def test_depth_at_a_lower_rate(tmp_path):
+    _, depth, _ = _write(tmp_path / "rec", n=10, depth_every=3)
+    rec = open_recording(tmp_path / "rec")
+    assert rec.depth_frame_index.tolist() == [0, 3, 6, 9]
+    assert np.array_equal(rec.depth_units, depth[::3])
+    assert rec.depth_index_near(5) == 2 and rec.depth_index_near(5, within=(0, 5)) == 1
+    assert rec.depth_index_near(4, within=(4, 6)) is None
+
+
+def test_existing_output_is_not_overwritten(tmp_path):
+    _write(tmp_path / "rec")
+    with pytest.raises(FileExistsError):
+        _write(tmp_path / "rec")
+
+
+def test_bad_output_folder(tmp_path):
+    with pytest.raises(FileNotFoundError):
+        RecordingWriter(tmp_path / "missing" / "rec", CameraInfo.from_camera(Camera(SMALL)), fps=15)
+
+
+def test_interrupted_write_leaves_nothing(tmp_path):
+    info = CameraInfo.from_camera(Camera(SMALL))
+    rgb, depth, ir = _frames(5)
+    with pytest.raises(KeyboardInterrupt):
+        with RecordingWriter(tmp_path / "rec", info, fps=15) as w:
+            w.add(rgb[0], depth[0], ir[0])
+            raise KeyboardInterrupt
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_wrong_frame_shape_is_refused(tmp_path):
+    info = CameraInfo.from_camera(Camera(SMALL))
+    with RecordingWriter(tmp_path / "rec", info, fps=15) as w:
+        with pytest.raises(ValueError, match="rgb must be uint8"):
+            w.add(np.zeros((10, 10, 3), np.uint8), np.zeros((48, 64), np.uint16), np.zeros((48, 64), np.uint8))
+        w.abort()
+    assert not (tmp_path / "rec").exists()
+
+
+def test_missing_camera_json(tmp_path):
+    _write(tmp_path / "rec")
+    (tmp_path / "rec" / "camera.json").unlink()
+    with pytest.raises(RecordingError, match="camera.json"):
+        open_recording(tmp_path / "rec")
+
+
+def test_corrupt_and_empty_video(tmp_path):
+    _write(tmp_path / "rec")
+    (tmp_path / "rec" / "rgb.mp4").write_bytes(b"not a video at all" * 10)
+    with pytest.raises(RecordingError, match="rgb.mp4"):
+        open_recording(tmp_path / "rec")
+    (tmp_path / "rec" / "rgb.mp4").write_bytes(b"")
+    with pytest.raises(RecordingError, match="empty"):
+        open_recording(tmp_path / "rec")
+    with pytest.raises(RecordingError, match="does not exist"):
+        open_video(tmp_path / "nothing.mp4")
+
+
+def test_mismatched_stream_lengths(tmp_path):
+    _write(tmp_path / "rec")
+    ts = tmp_path / "rec" / "timestamps.csv"
+    ts.write_text("\n".join(ts.read_text().splitlines()[:-3]) + "\n")
+    with pytest.raises(RecordingError, match="disagree"):
+        open_recording(tmp_path / "rec")
+
+
+def test_truncated_depth(tmp_path):
+    _write(tmp_path / "rec")
+    npz = tmp_path / "rec" / "depth.npz"
+    npz.write_bytes(npz.read_bytes()[:200])
+    with pytest.raises(RecordingError, match="depth.npz"):
+        open_recording(tmp_path / "rec")
+
+
+def test_camera_json_validation():
+    good = CameraInfo.from_camera(Camera(SMALL)).to_dict()
+    with pytest.raises(RecordingError, match="lacks"):
+        CameraInfo.from_dict({k: v for k, v in good.items() if k != "fx"})
+    with pytest.raises(RecordingError, match="finite"):
+        CameraInfo.from_dict({**good, "fy": float("nan")})
+    assert CameraInfo.from_dict(json.loads(json.dumps(good))) == CameraInfo.from_dict(good)
+
+
+def test_plain_video(tmp_path):
+    _write(tmp_path / "rec")
+    video = open_video(tmp_path / "rec" / "rgb.mp4")
+    assert video.n_frames == 12 and video.image_size == (48, 64) and video.fps == pytest.approx(15)

@@ -1,0 +1,153 @@
+"""The tracker: pinch events, still frames, episodes, the hard cases, and a real recording."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from handfold.tracking import (Episode, HandTrack, PinchEvent, TrackerConfig, TrackingError, TrackingWarning,
+                               bridge_gaps, detect_pinches, extract_episode, pinch_point, select_hand,
+                               still_runs, track_hands, track_recording)
+
+RECORDINGS = Path(__file__).resolve().parents[1] / "data" / "recordings"
+
+
+def hand(gap: float, at=(100.0, 200.0)) -> np.ndarray:
+    """Fake landmarks: a hand of size 50 px pointing up, thumb and index tips `gap` hand sizes apart."""
+    lm = np.zeros((21, 2))
+    lm[:] = at
+    lm[9] = (at[0], at[1] - 50)
+    lm[4] = (at[0] - 25 * gap, at[1] - 80)
+    lm[8] = (at[0] + 25 * gap, at[1] - 80)
+    return lm
+
+
+def fake_track(gaps: list, still_before=10, still_after=10) -> HandTrack:
+    """A track: `still_before` empty still frames, the hand with these pinch gaps (None: lost), empty again."""
+    frames = [None] * still_before + list(gaps) + [None] * still_after
+    lm = np.stack([np.full((21, 2), np.nan) if g is None else hand(g) for g in frames])
+    detected = np.array([g is not None for g in frames])
+    motion = np.where(detected, 5.0, 0.1)
+    return HandTrack(lm, detected, detected.astype(int), np.where(detected, 0.95, np.nan), motion, (240, 320))
+
+
+def test_hysteresis_and_debounce():
+    sig = np.array([1.1] * 5 + [0.3] * 6 + [0.9] + [0.3] * 6 + [1.1] * 5)  # one flicker open mid-carry
+    assert detect_pinches(sig, 0.45, 0.72, debounce=2) == [PinchEvent(5, 18)]
+    # without debouncing the flicker splits the grasp in two
+    assert len(detect_pinches(sig, 0.45, 0.72, debounce=1)) == 2
+
+
+def test_between_thresholds_changes_nothing():
+    sig = np.array([1.1] * 4 + [0.6] * 10 + [1.1] * 4)  # hovering between grasp and release
+    assert detect_pinches(sig, 0.45, 0.72) == []
+
+
+def test_video_ending_mid_grasp_drops_that_action():
+    track = fake_track([1.1] * 5 + [0.3] * 8 + [1.1] * 5 + [1.1] * 5 + [0.3] * 8, still_after=0)
+    with pytest.warns(TrackingWarning, match="ends during a grasp"):
+        episode = extract_episode(track)
+    assert len(episode.steps) == 1 and any("ends during a grasp" in w for w in episode.warnings)
+
+
+def test_short_tracking_loss_is_bridged():
+    gaps = [1.1] * 5 + [0.3] * 4 + [None] * 3 + [0.3] * 4 + [1.1] * 5
+    track = bridge_gaps(fake_track(gaps), max_gap=4)
+    assert track.bridged.sum() == 3 and track.present[15:18].all()
+    episode = extract_episode(track)
+    assert len(episode.steps) == 1  # the grasp survived the loss
+    long_gap = bridge_gaps(fake_track([1.1] * 5 + [None] * 10 + [1.1] * 5), max_gap=4)
+    assert not long_gap.bridged.any()
+
+
+def test_no_hand_at_all_is_a_clear_error():
+    track = fake_track([], still_before=30, still_after=0)
+    with pytest.raises(TrackingError, match="no hand"):
+        extract_episode(track)
+    frames = np.full((6, 240, 320, 3), 128, np.uint8)  # real MediaPipe on empty frames
+    with pytest.raises(TrackingError, match="no hand"):
+        extract_episode(track_hands(frames))
+
+
+def test_hand_that_never_leaves_is_reported():
+    track = fake_track([1.1] * 5 + [0.3] * 6 + [1.1] * 8 + [0.3] * 6 + [1.1] * 5, still_before=10, still_after=0)
+    with pytest.warns(TrackingWarning, match="never left the view"):
+        episode = extract_episode(track)
+    assert len(episode.steps) == 2
+    assert episode.steps[0].observation_before is not None and episode.steps[0].observation_after is None
+    assert episode.steps[1].observation_before is None
+    assert episode.complete_steps() == []
+    assert any("action 2" in w for w in episode.warnings)
+
+
+def test_two_hands_follow_the_tracked_one():
+    a, b = hand(1.1, at=(50, 200)), hand(0.3, at=(250, 200))
+    config = TrackerConfig()
+    assert select_hand([a, b], previous=None, config=config, width=320) == 1  # the pinching one
+    assert select_hand([a, b], previous=hand(1.0, at=(55, 195)), config=config, width=320) == 0
+
+
+def test_pixel_mode_like_the_papers_code():
+    config = TrackerConfig(mode="pixels")
+    assert config.thresholds == (30.0, 45.0)
+    with pytest.raises(ValueError, match="below"):
+        TrackerConfig(grasp_threshold=0.8, release_threshold=0.7)
+
+
+def test_still_runs_need_no_hand_and_no_motion():
+    track = fake_track([1.1] * 5, still_before=8, still_after=3)
+    assert still_runs(track, threshold=0.5, min_frames=6) == [(0, 8)]
+
+
+def test_pinch_point_offset_moves_along_the_hand():
+    lm = hand(0.0)
+    assert np.allclose(pinch_point(lm), lm[8])
+    assert np.allclose(pinch_point(lm, -0.1), lm[8] + np.array([0.0, 5.0]))  # towards the wrist
+
+
+def test_episode_round_trip(tmp_path):
+    episode = extract_episode(fake_track([1.1] * 5 + [0.3] * 6 + [1.1] * 5))
+    path = episode.save(tmp_path / "episode.json")
+    again = Episode.load(path)
+    assert again == episode
+    with pytest.raises(ValueError, match="not a handfold episode"):
+        Episode.from_dict({"steps": []})
+
+
+@pytest.mark.skipif(not (RECORDINGS / "episode_000").exists(), reason="shipped recordings missing")
+def test_real_recording_matches_ground_truth():
+    from handfold.recording import load_ground_truth, open_recording
+
+    path = RECORDINGS / "episode_000"
+    gt = load_ground_truth(path)  # a test may read the ground truth; the tracker never does
+    end = gt["actions"][1]["observation_after"][1]  # the first two actions
+    episode, track = track_recording(path, max_frames=end)
+    assert len(episode.steps) == 2
+    camera = open_recording(path).camera
+    still = gt["still_frames"]
+    for step, truth in zip(episode.steps, gt["actions"][:2]):
+        assert abs(step.grasp_frame - truth["pinch_close_frame"]) <= 3
+        assert abs(step.release_frame - truth["pinch_open_frame"]) <= 3
+        metres_per_px = camera.distance / camera.fx
+        assert np.linalg.norm(np.array(step.pick) - truth["pick"]["pixel"]) * metres_per_px < 0.03
+        assert still[step.observation_before] == "1" and still[step.observation_after] == "1"
+        assert 0 < step.confidence <= 1
+
+
+@pytest.mark.skipif(not (RECORDINGS / "episode_000").exists(), reason="shipped recordings missing")
+def test_track_cli(tmp_path):
+    out = tmp_path / "ep.json"
+    done = subprocess.run([sys.executable, "-m", "handfold", "track", str(RECORDINGS / "episode_000"),
+                           "--out", str(out), "--max-frames", "200"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    data = json.loads(out.read_text())
+    assert data["format"] == "handfold-episode" and len(data["steps"]) >= 1
+
+
+def test_track_cli_bad_input(tmp_path):
+    done = subprocess.run([sys.executable, "-m", "handfold", "track", str(tmp_path / "nothing")],
+                          capture_output=True, text=True)
+    assert done.returncode == 2 and "does not exist" in done.stderr
