@@ -4,8 +4,8 @@
     python benchmarks/tracking.py --fit-offset      # also re-fit the pinch offset on the training split
 
 Runs `handfold.tracking` on the shipped recordings and on `--fresh` newly generated ones (unseen
-seeds 200.., other skin tones, left hands), matches tracked actions with the true ones (grasp and
-release within `--tolerance` frames), and reports event precision / recall, pick and place errors in
+seeds 200.., other skin tones, left hands), matches tracked actions with the true ones (their grasp
+intervals overlapping by an IoU >= `--overlap`), and reports how far off the event frames are, event precision / recall, pick and place errors in
 centimetres on the table, whether the chosen observation frames are truly still and hand-free, and
 end-to-end speed (decoding included). This is a benchmark: it may read ground truth; the tracker does not.
 
@@ -54,7 +54,7 @@ def record_fresh(out: Path, n: int) -> list[Path]:
     return folders
 
 
-def evaluate(folder: Path, config, tolerance: int, track=None) -> dict:
+def evaluate(folder: Path, config, overlap: float, track=None) -> dict:
     """Track one recording (or reuse `track`) and compare with its ground truth."""
     from handfold.recording import load_ground_truth, open_recording
     from handfold.tracking import bridge_gaps, extract_episode, track_hands
@@ -71,12 +71,18 @@ def evaluate(folder: Path, config, tolerance: int, track=None) -> dict:
     still = np.array([c == "1" for c in gt["still_frames"]])
     used, matches = set(), []
     for a in gt["actions"]:
+        # temporal overlap of the grasp intervals (the usual rule for detected actions)
+        t0, t1 = a["pinch_close_frame"], a["pinch_open_frame"]
+        best, best_iou = None, 0.0
         for j, s in enumerate(episode.steps):
-            if j not in used and abs(s.grasp_frame - a["pinch_close_frame"]) <= tolerance \
-                    and abs(s.release_frame - a["pinch_open_frame"]) <= tolerance:
-                used.add(j)
-                matches.append((a, s))
-                break
+            inter = min(t1, s.release_frame) - max(t0, s.grasp_frame)
+            union = max(t1, s.release_frame) - min(t0, s.grasp_frame)
+            iou = inter / union if union > 0 else 0.0
+            if j not in used and iou > best_iou:
+                best, best_iou = j, iou
+        if best is not None and best_iou >= overlap:
+            used.add(best)
+            matches.append((a, episode.steps[best]))
 
     def cm(pixel, point) -> float:
         z = point["world"][2]
@@ -91,6 +97,8 @@ def evaluate(folder: Path, config, tolerance: int, track=None) -> dict:
     return {"name": folder.parent.name + "/" + folder.name, "frames": rec.n_frames, "seconds": seconds,
             "steps": len(episode.steps), "actions": len(gt["actions"]), "matched": len(matches),
             "pick_cm": [cm(s.pick, a["pick"]) for a, s in matches],
+            "frame_errors": [abs(s.grasp_frame - a["pinch_close_frame"]) for a, s in matches]
+            + [abs(s.release_frame - a["pinch_open_frame"]) for a, s in matches],
             "place_cm": [cm(s.place, a["place"]) for a, s in matches],
             "obs_ok": int(sum(bool(still[f]) for f in obs)), "obs": len(obs) + missing_obs,
             "samples": samples, "camera": camera, "track": track}
@@ -114,6 +122,7 @@ def fit_offset(samples: list) -> float:
 def summarise(results: list[dict]) -> dict:
     pick = np.concatenate([r["pick_cm"] for r in results]) if results else np.zeros(0)
     place = np.concatenate([r["place_cm"] for r in results]) if results else np.zeros(0)
+    frames = np.concatenate([r["frame_errors"] for r in results]) if results else np.zeros(0)
     steps = sum(r["steps"] for r in results)
     actions = sum(r["actions"] for r in results)
     matched = sum(r["matched"] for r in results)
@@ -123,6 +132,8 @@ def summarise(results: list[dict]) -> dict:
             "event_recall": round(matched / actions, 4) if actions else 0.0,
             "pick_error_cm_median": q(pick, 50), "pick_error_cm_p90": q(pick, 90),
             "place_error_cm_median": q(place, 50), "place_error_cm_p90": q(place, 90),
+            "event_frame_error_median": q(frames, 50), "event_frame_error_p90": q(frames, 90),
+            "events_within_4_frames": round(float(np.mean(frames <= 4)), 4) if len(frames) else None,
             "observation_frames_ok": round(sum(r["obs_ok"] for r in results) / max(sum(r["obs"] for r in results), 1), 4),
             "frames_per_s": round(sum(r["frames"] for r in results) / sum(r["seconds"] for r in results), 1)}
 
@@ -132,7 +143,8 @@ def main() -> int:
     parser.add_argument("--recordings", default="data/recordings")
     parser.add_argument("--fresh", type=int, default=5, help="fresh recordings with unseen seeds and hands")
     parser.add_argument("--fresh-dir", help="keep (and reuse) the fresh recordings here")
-    parser.add_argument("--tolerance", type=int, default=4, help="frames an event may be off and still match")
+    parser.add_argument("--overlap", type=float, default=0.5,
+                        help="a tracked grasp matches a true one when their intervals overlap by this IoU")
     parser.add_argument("--fit-offset", action="store_true")
     parser.add_argument("--grasp", type=float, help="override the grasp threshold")
     parser.add_argument("--release", type=float, help="override the release threshold")
@@ -161,7 +173,7 @@ def main() -> int:
         if args.fit_offset:
             fit_on = [p for p in shipped if p.name in train]
             zero = replace(config, pick_offset=0.0, place_offset=0.0)
-            samples = [s for p in fit_on for s in evaluate(p, zero, args.tolerance)["samples"]]
+            samples = [s for p in fit_on for s in evaluate(p, zero, args.overlap)["samples"]]
             fitted = {"pick": fit_offset(samples[0::2]), "place": fit_offset(samples[1::2]),
                       "fitted_on": [p.name for p in fit_on], "events": len(samples) // 2}
             _log(f"offsets fitted on {len(fit_on)} training recordings ({len(samples) // 2} actions): "
@@ -172,7 +184,7 @@ def main() -> int:
                   ("validation", [p for p in shipped if p.name not in train]), ("fresh", fresh))
         for group, folders in groups:
             for p in folders:
-                r = evaluate(p, config, args.tolerance)
+                r = evaluate(p, config, args.overlap)
                 results[group].append(r)
                 _log(f"{r['name']}: {r['matched']}/{r['actions']} actions matched, {r['steps']} tracked, "
                      f"pick median {np.median(r['pick_cm']) if r['pick_cm'] else float('nan'):.2f} cm, "
@@ -185,7 +197,7 @@ def main() -> int:
            **{group: summarise(results[group]) if results[group] else None for group in results},
            "pick_offset": config.pick_offset, "place_offset": config.place_offset, "offsets_fitted": fitted,
            "thresholds": list(config.thresholds), "model_complexity": config.model_complexity,
-           "tolerance_frames": args.tolerance}
+           "match_interval_iou": args.overlap}
     print(json.dumps(out))
     return 0
 

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from handfold.tracking import (Episode, HandTrack, PinchEvent, TrackerConfig, TrackingError, TrackingWarning,
-                               bridge_gaps, detect_pinches, extract_episode, pinch_point, select_hand,
+                               bridge_gaps, detect_pinches, extract_episode, merge_short_releases,
+                               pinch_point, select_hand,
                                still_runs, track_hands, track_recording)
 
 RECORDINGS = Path(__file__).resolve().parents[1] / "data" / "recordings"
@@ -39,6 +40,14 @@ def test_hysteresis_and_debounce():
     assert detect_pinches(sig, 0.45, 0.72, debounce=2) == [PinchEvent(5, 18)]
     # without debouncing the flicker splits the grasp in two
     assert len(detect_pinches(sig, 0.45, 0.72, debounce=1)) == 2
+
+
+def test_a_release_shorter_than_the_merge_gap_is_one_grasp():
+    sig = np.array([1.1] * 5 + [0.3] * 6 + [1.4] * 4 + [0.3] * 6 + [1.1] * 5)  # 4 frames "open" mid-carry
+    events = detect_pinches(sig, 0.45, 0.72, debounce=2)
+    assert len(events) == 2
+    assert merge_short_releases(events, max_gap=6) == [PinchEvent(5, 21)]
+    assert merge_short_releases(events, max_gap=3) == events
 
 
 def test_between_thresholds_changes_nothing():
@@ -151,3 +160,9 @@ def test_track_cli_bad_input(tmp_path):
     done = subprocess.run([sys.executable, "-m", "handfold", "track", str(tmp_path / "nothing")],
                           capture_output=True, text=True)
     assert done.returncode == 2 and "does not exist" in done.stderr
+
+
+def test_tracking_and_the_world_do_not_import_torch():
+    code = ("import sys, handfold.tracking, handfold.recording, handfold.world, handfold.synthetic; "
+            "sys.exit('torch' in sys.modules)")
+    assert subprocess.run([sys.executable, "-c", code]).returncode == 0

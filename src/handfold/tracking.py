@@ -7,9 +7,10 @@ camera. A grasp starts when the signal stays below `grasp_threshold` for `deboun
 when it stays above `release_threshold` as long (hysteresis: a flicker in between is ignored). The
 pick is the midpoint of the two tips when the pinch closes and the place is the midpoint when it
 opens, as in the paper. The observation before an action is the last still frame (no hand, the image
-not changing) before the grasp; the one after is the first still frame after the release; both keep
-`observation_margin` frames away from the ends of their still interval, where an arm just outside
-MediaPipe's reach may still be moving at the border.
+not changing) before the grasp, `observation_margin` frames from its end (an arm just outside
+MediaPipe's reach may already be moving at the border); the one after is taken `settle_frames`
+into the first still interval after the release, once the cloth has stopped settling (the paper's
+code waited for 30 still frames at 30 fps).
 
 Nothing here imports torch, and nothing reads a synthetic recording's ground truth.
 """
@@ -64,10 +65,13 @@ class TrackerConfig:
     pixel_grasp_threshold: float = 30.0
     pixel_release_threshold: float = 45.0
     debounce: int = 2
+    merge_gap: int = 6
+    min_grasp_frames: int = 4
     bridge_gap: int = 4
     still_difference: float = 1.5
     still_min_frames: int = 6
     observation_margin: int = 2
+    settle_frames: int = 5
     pick_offset: float = -0.062
     place_offset: float = -0.137
 
@@ -77,10 +81,12 @@ class TrackerConfig:
         lo, hi = self.thresholds
         if not lo < hi:
             raise ValueError(f"the grasp threshold ({lo}) must lie below the release threshold ({hi})")
+        if self.merge_gap < 0:
+            raise ValueError(f"merge_gap must be >= 0, got {self.merge_gap}")
         if self.debounce < 1 or self.bridge_gap < 0 or self.still_min_frames < 1 or self.observation_margin < 0:
             raise ValueError("debounce and still_min_frames must be >= 1, bridge_gap and observation_margin >= 0")
-        if self.observation_margin >= self.still_min_frames:
-            raise ValueError("observation_margin must be smaller than still_min_frames")
+        if self.observation_margin >= self.still_min_frames or not 0 <= self.settle_frames < self.still_min_frames:
+            raise ValueError("observation_margin and settle_frames must lie in [0, still_min_frames)")
 
     @property
     def thresholds(self) -> tuple[float, float]:
@@ -265,6 +271,22 @@ def detect_pinches(signal: np.ndarray, grasp: float, release: float, debounce: i
     return events
 
 
+def merge_short_releases(events: list[PinchEvent], max_gap: int) -> list[PinchEvent]:
+    """Join grasps whose release lasted fewer than `max_gap` frames into one grasp.
+
+    A person does not let go and grasp again within a fraction of a second; such a flicker is
+    MediaPipe misreading a hand at the image border or half hidden (two "hands", jumping tips), and
+    the true action runs from the first close to the last open.
+    """
+    merged: list[PinchEvent] = []
+    for ev in events:
+        if merged and merged[-1].open is not None and ev.close - merged[-1].open < max_gap:
+            merged[-1] = PinchEvent(merged[-1].close, ev.open)
+        else:
+            merged.append(ev)
+    return merged
+
+
 def still_runs(track: HandTrack, threshold: float, min_frames: int) -> list[tuple[int, int]]:
     """[start, end) intervals of >= `min_frames` frames with no hand and almost no image change."""
     still = (~track.present) & (track.hands == 0) & (track.motion < threshold)
@@ -383,7 +405,13 @@ def extract_episode(track: HandTrack, config: TrackerConfig | None = None, recor
                             "(is the hand in view, lit, and the video the right way up?)")
     signal = pinch_signal(track, config)
     grasp, release = config.thresholds
-    events = detect_pinches(signal, grasp, release, config.debounce)
+    events = merge_short_releases(detect_pinches(signal, grasp, release, config.debounce), config.merge_gap)
+    # a carry takes the better part of a second: a pinch that opens again within a few frames is
+    # MediaPipe flickering on a hand that is still closing in on the cloth
+    flickers = [ev for ev in events if ev.open is not None and ev.open - ev.close < config.min_grasp_frames]
+    for ev in flickers:
+        warn(f"a {ev.open - ev.close}-frame pinch at frame {ev.close} is too short for an action; ignored")
+    events = [ev for ev in events if ev not in flickers]
     runs = still_runs(track, config.still_difference, config.still_min_frames)
     steps: list[Step] = []
     for i, ev in enumerate(events):
@@ -417,7 +445,7 @@ def extract_episode(track: HandTrack, config: TrackerConfig | None = None, recor
                           grasp_frame=int(ev.close), release_frame=int(ev.open),
                           pick_frame=int(close_f), place_frame=int(open_f),
                           observation_before=int(before[-1][1] - 1 - config.observation_margin) if before else None,
-                          observation_after=int(after[0][0] + config.observation_margin) if after else None,
+                          observation_after=int(after[0][0] + config.settle_frames) if after else None,
                           before_interval=list(before[-1]) if before else None,
                           after_interval=list(after[0]) if after else None,
                           confidence=round(confidence, 4)))

@@ -105,37 +105,33 @@ def hand_mjcf(style: HandStyle, camera_xml: str = "", light_xml: str = "") -> st
         a = np.asarray(v, dtype=float) * mirror
         return _fmt(a if style.right else -a)
 
-    fingers_xml = []
-    for name, ((kx, ky), lengths, radius) in FINGERS.items():
+    def chain(name: str, base, direction, lengths, radius: float, joints: list[str]) -> str:
+        """Three nested phalanx bodies from `base` along `direction`, fingertip site on the last."""
+        direction = np.asarray(direction, dtype=float)
         inner = ""
         for k in reversed(range(3)):
             r = radius * TAPER[k] * s
-            length = lengths[k]
-            joint = {0: f'<joint name="{name}_mcp_flex" axis="{axis((0, 1, 0))}" range="-0.4 1.7"/>'
-                        f'<joint name="{name}_mcp_abd" axis="{axis((0, 0, 1))}" range="-0.5 0.5"/>',
-                     1: f'<joint name="{name}_pip" axis="{axis((0, 1, 0))}" range="0 1.9"/>',
-                     2: f'<joint name="{name}_dip" axis="{axis((0, 1, 0))}" range="0 1.4"/>'}[k]
-            tip = f'<site name="{name}_tip" pos="{pos((length, 0, 0))}" size="{r:.5f}"/>' if k == 2 else ""
-            where = (kx, ky, 0.0) if k == 0 else (lengths[k - 1], 0.0, 0.0)
-            inner = (f'<body name="{name}_{PHALANGES[k]}" pos="{pos(where)}">{joint}'
-                     f'<geom type="capsule" fromto="0 0 0 {pos((length, 0, 0))}" size="{r:.5f}"/>'
-                     f"{tip}{inner}</body>")
-        fingers_xml.append(inner)
+            bone = direction * lengths[k]
+            tip = f'<site name="{name}_tip" pos="{pos(bone)}" size="{r:.5f}"/>' if k == 2 else ""
+            where = base if k == 0 else direction * lengths[k - 1]
+            inner = (f'<body name="{name}_{PHALANGES[k]}" pos="{pos(where)}">{joints[k]}'
+                     f'<geom type="capsule" fromto="0 0 0 {pos(bone)}" size="{r:.5f}"/>{tip}{inner}</body>')
+        return inner
 
+    fingers_xml = [
+        chain(name, (kx, ky, 0.0), (1.0, 0.0, 0.0), lengths, radius,
+              [f'<joint name="{name}_mcp_flex" axis="{axis((0, 1, 0))}" range="-0.4 1.7"/>'
+               f'<joint name="{name}_mcp_abd" axis="{axis((0, 0, 1))}" range="-0.5 0.5"/>',
+               f'<joint name="{name}_pip" axis="{axis((0, 1, 0))}" range="0 1.9"/>',
+               f'<joint name="{name}_dip" axis="{axis((0, 1, 0))}" range="0 1.4"/>'])
+        for name, ((kx, ky), lengths, radius) in FINGERS.items()
+    ]
     flex, swing = _thumb_axes()
-    thumb = ""
-    for k in reversed(range(3)):
-        r = THUMB_RADIUS * TAPER[k] * s
-        length = THUMB_BONES[k]
-        joint = {0: f'<joint name="thumb_cmc_flex" axis="{axis(flex)}" range="-0.6 1.2"/>'
-                    f'<joint name="thumb_cmc_swing" axis="{axis(swing)}" range="-0.4 1.3"/>',
-                 1: f'<joint name="thumb_mcp" axis="{axis(flex)}" range="-0.3 1.2"/>',
-                 2: f'<joint name="thumb_ip" axis="{axis(flex)}" range="-0.3 1.4"/>'}[k]
-        tip = f'<site name="thumb_tip" pos="{pos(THUMB_DIRECTION * length)}" size="{r:.5f}"/>' if k == 2 else ""
-        where = THUMB_BASE if k == 0 else THUMB_DIRECTION * THUMB_BONES[k - 1]
-        thumb = (f'<body name="thumb_{PHALANGES[k]}" pos="{pos(where)}">{joint}'
-                 f'<geom type="capsule" fromto="0 0 0 {pos(THUMB_DIRECTION * length)}" size="{r:.5f}"/>'
-                 f"{tip}{thumb}</body>")
+    thumb = chain("thumb", THUMB_BASE, THUMB_DIRECTION, THUMB_BONES, THUMB_RADIUS,
+                  [f'<joint name="thumb_cmc_flex" axis="{axis(flex)}" range="-0.6 1.2"/>'
+                   f'<joint name="thumb_cmc_swing" axis="{axis(swing)}" range="-0.4 1.3"/>',
+                   f'<joint name="thumb_mcp" axis="{axis(flex)}" range="-0.3 1.2"/>',
+                   f'<joint name="thumb_ip" axis="{axis(flex)}" range="-0.3 1.4"/>'])
 
     sleeve = ""
     if style.sleeve is not None:
