@@ -11,6 +11,8 @@ CI_PARAMETERS: dict[str, dict] = {
     "00_the_cloth_world.ipynb": {"seed": 3, "max_actions": 15},
     "01_hand_tracking.ipynb": {"max_frames": 240},
     "02_building_the_dataset.ipynb": {"max_episodes": 3, "validation": 1, "augment_factor": 2},
+    "03_pick_conditioned_training.ipynb": {"max_episodes": 2, "validation": 1, "augment_factor": 2, "steps": 20,
+                                           "width": 4, "depth": 2, "validate_every": 10, "validation_samples": 2},
 }
 
 

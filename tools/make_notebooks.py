@@ -592,9 +592,153 @@ print("wrote", target / "manifest.json", "and", out / "02_building_the_dataset.j
 """),
 ]
 
+PICK_CONDITIONED_TRAINING = [
+    ("md", """
+# 03 · Pick-conditioned training
+
+The dataset of notebook 02 pairs each 64x64 observation with a demonstrated pick and place. The
+paper's **PickToPlace** network learns *where to place, given a pick*: its input is the observation
+plus a second channel, a Gaussian at the pick; its output is a 64x64 map of place logits. At test
+time the policy tries **every** pick on the cloth and keeps the one whose place map is most confident.
+This notebook:
+
+1. builds the network (a fully-convolutional U-Net; the paper's code removed its skip connections,
+   `skips=False`, which we keep as the default and make an option);
+2. trains it: Adam lr 1e-4 (the paper's; the short CPU runs here use 1e-3), batch 16, BCE with
+   logits against a Gaussian at the place, half of each batch a **negative** (a random pick with an
+   all-zero target, so the network learns that most picks lead nowhere);
+3. plots the training loss and the validation error (the squared pixel error of the full
+   pick-and-place choice, on validation episodes);
+4. shows place heatmaps for chosen picks and the pick map over the whole cloth.
+
+What we do differently from the paper's code: the pick channel uses the same `HEATMAP_SIGMA` in
+training and at test time (it used 3 and 2); every mask pixel is scored at test time (it scored
+every 2nd; validation here does that, as the paper); checkpoints carry their config and load with
+`torch.load(weights_only=True)`; training resumes exactly after an interruption.
+"""),
+    ("parameters", """
+output_dir = "../outputs"
+dataset_dir = None        # None: {output_dir}/dataset (notebook 02), built here from `episodes` if missing
+episodes = "../data/episodes/*.json"
+max_episodes = None       # when building here: only the first N episodes
+validation = 5            # when building here: episodes kept for validation
+augment_factor = 20       # when building here: samples per action
+steps = 3000              # training steps of this notebook's run (the paper: 500k on a GPU)
+width = 4                 # channels of the first U-Net level (4: ~28k parameters, as the shipped checkpoint)
+depth = 3
+lr = 1e-3
+validate_every = 500
+validation_samples = 8    # validation observations scored at each validation (0: all)
+shipped_checkpoint = "../data/checkpoints/picktoplace.pt"  # shown next to this run's when present
+seed = 0
+"""),
+    ("code", """
+import glob
+import json
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+import torch
+
+from handfold.dataset import AugmentConfig, DatasetConfig, build_dataset, load_dataset
+from handfold.models import ModelConfig, PickToPlace, count_parameters, load_checkpoint
+from handfold.policy import Policy
+from handfold.training import TrainConfig, run_paths, train
+
+out = Path(output_dir)
+out.mkdir(parents=True, exist_ok=True)
+target = Path(dataset_dir) if dataset_dir else out / "dataset"
+if not (target / "manifest.json").exists():
+    files = sorted(glob.glob(episodes))[:max_episodes]
+    config = DatasetConfig(validation=validation, augment=AugmentConfig(factor=augment_factor))
+    build_dataset(files, target, config, overwrite=True, progress=True)
+data = load_dataset(target)
+print("dataset:", target, {s: len(data[s]["pick"]) for s in ("train", "validation")})
+"""),
+    ("md", """
+## 1. The network
+
+Two input channels (observation, pick Gaussian), one output channel (place logits), same 64x64
+size in and out. The model carries its `ModelConfig`, so a checkpoint rebuilds itself.
+"""),
+    ("code", """
+model_config = ModelConfig(architecture="picktoplace", width=width, depth=depth, skips=False)
+net = PickToPlace(model_config)
+x = torch.zeros(1, 1, 64, 64)
+print(model_config.to_dict())
+print("parameters:", count_parameters(net), "| output:", tuple(net(x, x).shape))
+"""),
+    ("md", """
+## 2. Training
+
+`train` writes the best checkpoint (lowest validation error), a `last` checkpoint to resume from,
+and a JSON-lines log. From the shell: `handfold train --model picktoplace --data DIR --steps N --out CKPT`.
+"""),
+    ("code", """
+config = TrainConfig(model=model_config, steps=steps, lr=lr, validate_every=validate_every,
+                     validation_samples=validation_samples, log_every=10, seed=seed)
+checkpoint = out / "03_picktoplace.pt"
+summary = train(data, checkpoint, config, resume=False)
+print({k: summary[k] for k in ("steps", "final_loss", "best_val_error", "seconds", "device")})
+log = [json.loads(line) for line in run_paths(checkpoint)["log"].read_text().splitlines()]
+losses = [(r["step"], r["loss"]) for r in log if "loss" in r]
+vals = [(r["step"], r["val_error"]) for r in log if "val_error" in r]
+fig, ax = plt.subplots(1, 2, figsize=(10, 3))
+ax[0].plot(*zip(*losses)); ax[0].set_xlabel("step"); ax[0].set_ylabel("BCE loss"); ax[0].set_yscale("log")
+ax[1].plot(*zip(*vals), "o-"); ax[1].set_xlabel("step"); ax[1].set_ylabel("val. squared error (px$^2$)")
+plt.tight_layout(); plt.show()
+"""),
+    ("md", """
+## 3. Place maps for chosen picks, and the pick map
+
+For a validation observation: the place probabilities for the demonstrated pick and for two other
+picks, then the score of every pick on the cloth (its place map's maximum) and the policy's choice.
+The shipped checkpoint (trained longer, `data/checkpoints/picktoplace.pt`) is used when present.
+"""),
+    ("code", """
+shown = Path(shipped_checkpoint)
+model, ckpt = load_checkpoint(shown if shown.is_file() else checkpoint, architecture="picktoplace")
+print("showing", shown if shown.is_file() else checkpoint, "| trained steps:", ckpt.get("step"))
+policy = Policy(model)
+val = data["validation"]
+i = len(val["pick"]) // 2
+obs, mask = val["observation"][i].astype(np.float32), val["mask"][i]
+ys, xs = np.nonzero(mask)
+picks = [val["pick"][i], np.array([xs[0], ys[0]]), np.array([xs[-1], ys[-1]])]
+fig, ax = plt.subplots(1, 5, figsize=(17, 3.4))
+for a, p in zip(ax[:3], picks):
+    with torch.inference_mode():
+        from handfold.dataset import gaussian_heatmap
+        logits = model(torch.from_numpy(obs)[None, None], torch.from_numpy(gaussian_heatmap(p))[None, None])
+    a.imshow(obs, cmap="gray"); a.imshow(torch.sigmoid(logits)[0, 0].numpy(), alpha=0.6, cmap="magma")
+    a.plot(*p, "c^"); a.set_title(f"pick {tuple(int(v) for v in p)}")
+decision = policy.decide(obs, mask)
+ax[3].imshow(decision.pick_scores, cmap="viridis"); ax[3].plot(*decision.pick, "r^"); ax[3].set_title("pick scores")
+ax[4].imshow(obs, cmap="gray"); ax[4].plot(*decision.pick, "c^", label="policy pick")
+ax[4].plot(*decision.place, "co", label="policy place")
+ax[4].plot(*val["pick"][i], "y^", label="demo pick"); ax[4].plot(*val["place"][i], "yo", label="demo place")
+ax[4].legend(fontsize=6); ax[4].set_title(f"score {decision.score:.2f}")
+for a in ax: a.axis("off")
+plt.tight_layout(); plt.show()
+print("policy pick", decision.pick, "place", decision.place, "| demonstrated", val["pick"][i], val["place"][i])
+"""),
+    ("code", """
+result = {"checkpoint": str(checkpoint), "steps": summary["steps"], "final_loss": summary["final_loss"],
+          "best_val_error": summary["best_val_error"], "model": model_config.to_dict(),
+          "shown_checkpoint": str(shown if shown.is_file() else checkpoint),
+          "example": {"pick": decision.pick.tolist(), "place": decision.place.tolist(), "score": decision.score}}
+tmp = out / "03_pick_conditioned_training.json.tmp"
+tmp.write_text(json.dumps(result, indent=2))
+tmp.replace(out / "03_pick_conditioned_training.json")
+print("wrote", out / "03_pick_conditioned_training.json")
+"""),
+]
+
 if __name__ == "__main__":
     (ROOT / "notebooks").mkdir(exist_ok=True)
     for name, cells in (("00_the_cloth_world.ipynb", CLOTH_WORLD), ("01_hand_tracking.ipynb", HAND_TRACKING),
-                        ("02_building_the_dataset.ipynb", BUILDING_THE_DATASET)):
+                        ("02_building_the_dataset.ipynb", BUILDING_THE_DATASET),
+                        ("03_pick_conditioned_training.ipynb", PICK_CONDITIONED_TRAINING)):
         nbformat.write(notebook(cells), ROOT / "notebooks" / name)
         print("wrote notebooks/" + name)

@@ -8,6 +8,8 @@
                                          MediaPipe hand tracking -> pick-and-place episode
     handfold build-dataset EPISODES... --out DIR
                                          tracked episodes -> 64x64 dataset (.npz + manifest.json)
+    handfold train --model picktoplace --data DIR --steps N --out CKPT
+                                         train the network; best checkpoint CKPT, resumable
 """
 
 from __future__ import annotations
@@ -148,6 +150,30 @@ def _build_dataset(args: argparse.Namespace) -> int:
     return 0
 
 
+def _train(args: argparse.Namespace) -> int:
+    from .dataset import DatasetError
+    from .models import CheckpointError, ModelConfig
+    from .training import TrainConfig, train
+
+    if args.model != "picktoplace":
+        print(f"handfold train: only --model picktoplace is trained here, got {args.model!r}", file=sys.stderr)
+        return 2
+    if not Path(args.data).is_dir():
+        print(f"handfold train: dataset folder {args.data} does not exist (make it with build-dataset)", file=sys.stderr)
+        return 2
+    try:
+        model = ModelConfig(architecture=args.model, width=args.width, depth=args.depth, skips=args.skips)
+        config = TrainConfig(model=model, steps=args.steps, lr=args.lr, batch_size=args.batch_size,
+                             validate_every=args.validate_every, validation_samples=args.validation_samples,
+                             seed=args.seed)
+        summary = train(args.data, args.out, config, device=args.device, resume=not args.restart)
+    except (DatasetError, CheckpointError, ValueError, OSError) as err:
+        print(f"handfold train: {err}", file=sys.stderr)
+        return 2
+    print(json.dumps({k: summary[k] for k in ("checkpoint", "steps", "final_loss", "best_val_error", "device")}))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="handfold", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -187,6 +213,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--overwrite", action="store_true", help="replace an existing dataset folder")
     p.set_defaults(func=_build_dataset)
+    p = sub.add_parser("train", help="train the PickToPlace network on a built dataset")
+    p.add_argument("--model", default="picktoplace", choices=["picktoplace", "pickplace"])
+    p.add_argument("--data", required=True, help="dataset folder made by `handfold build-dataset`")
+    p.add_argument("--steps", type=int, default=2000)
+    p.add_argument("--out", required=True, help="best checkpoint to write (CKPT.last.pt, .log.jsonl, .json beside)")
+    p.add_argument("--width", type=int, default=16, help="channels of the first U-Net level")
+    p.add_argument("--depth", type=int, default=3, help="U-Net levels (halvings of the resolution)")
+    p.add_argument("--skips", action="store_true", help="keep the U-Net skip connections (the paper removed them)")
+    p.add_argument("--lr", type=float, default=1e-4)
+    p.add_argument("--batch-size", type=int, default=16)
+    p.add_argument("--validate-every", type=int, default=500)
+    p.add_argument("--validation-samples", type=int, default=32, help="validation observations scored (0 = all)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--device", help="cpu or cuda (default: cuda when present)")
+    p.add_argument("--restart", action="store_true", help="ignore CKPT.last.pt and start over")
+    p.set_defaults(func=_train)
     return parser
 
 

@@ -1,0 +1,200 @@
+"""The PickToPlace policy: score every pick on the cloth, place where its place map peaks (torch).
+
+For each candidate pick p on the cloth mask the network gives a place map; p's score is that map's
+maximum probability (sigmoid of the logits), and the policy returns the best pick and its argmax
+place. The paper's code scored every 2nd mask pixel in batches of 1000; here every mask pixel at
+full 64x64 resolution (a `stride` of 2 reproduces the paper's, and is what validation uses).
+
+Fast without changing the answer: candidates go through the network in large batches, in
+channels_last memory format, under `torch.inference_mode`; on CPU this gives bit-for-bit the logits of
+one-at-a-time evaluation (measured; the tests check the same pick and place). Splitting the first conv into an observation part computed once
+plus a per-pick Gaussian response is exact in arithmetic but not bit-for-bit (a different sum order),
+and an untrained network's scores tie, so that trick was measured and left out.
+Ranking uses the max *logit* (sigmoid is monotonic, and logits do not saturate to ties at 1.0).
+`naive_decide` is the straightforward one-pick-at-a-time evaluation it is measured against.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from .dataset import Observation, ObservationGeometry, gaussian_heatmaps, observe_frame
+from .models import PickToPlace
+
+
+@dataclass(frozen=True)
+class Decision:
+    """One pick-and-place choice in 64x64 observation pixels (x, y) = (column, row)."""
+
+    pick: np.ndarray  # (2,) int
+    place: np.ndarray  # (2,) int
+    score: float  # max place probability of the chosen pick
+    pick_scores: np.ndarray  # (64, 64) float32: each scored pick's max place probability, NaN elsewhere
+    place_map: np.ndarray  # (64, 64) float32: place probabilities of the chosen pick
+
+
+@dataclass(frozen=True)
+class PolicyAction:
+    """A decision mapped to the camera and the table, ready for `world.pick_and_place`."""
+
+    decision: Decision
+    observation: Observation
+    pick_uv: np.ndarray  # camera pixels (u, v)
+    place_uv: np.ndarray
+    pick_xy: np.ndarray  # table points (metres)
+    place_xy: np.ndarray
+    grasp_width: float  # metres, the paper's heuristic (wide near the edge or placing on the cloth)
+
+
+def candidate_picks(mask: np.ndarray, stride: int = 1) -> np.ndarray:
+    """(N, 2) int (x, y) of the mask pixels to score; `stride` > 1 keeps pixels on a stride grid
+    (rows and columns divisible by it), falling back to every pixel if that leaves none."""
+    mask = np.asarray(mask, dtype=bool)
+    if mask.ndim != 2:
+        raise ValueError(f"mask must be a 2-D image, got shape {mask.shape}")
+    if not mask.any():
+        raise ValueError("the cloth mask is empty: there is no pick to score")
+    if int(stride) < 1:
+        raise ValueError(f"stride must be >= 1, got {stride}")
+    ys, xs = np.nonzero(mask)
+    if stride > 1:
+        keep = (ys % stride == 0) & (xs % stride == 0)
+        if keep.any():
+            ys, xs = ys[keep], xs[keep]
+    return np.stack([xs, ys], axis=1).astype(np.int64)
+
+
+def _as_inputs(observation, mask) -> tuple[np.ndarray, np.ndarray]:
+    if isinstance(observation, Observation):
+        depth, obs_mask = observation.depth, observation.mask
+        mask = obs_mask if mask is None else mask
+    else:
+        depth = observation
+    depth = np.asarray(depth, dtype=np.float32)
+    if depth.ndim == 3 and depth.shape[0] == 1:
+        depth = depth[0]
+    if mask is None:
+        raise ValueError("a mask is needed with a plain depth array (or pass an Observation)")
+    mask = np.asarray(mask, dtype=bool)
+    if mask.ndim == 3 and mask.shape[0] == 1:
+        mask = mask[0]
+    if depth.ndim != 2 or depth.shape != mask.shape:
+        raise ValueError(f"observation and mask must be 2-D images of one size, got {depth.shape} and {mask.shape}")
+    return depth, mask
+
+
+def _decision(picks: np.ndarray, best_logits: torch.Tensor, chosen_logits: torch.Tensor, k: int,
+              size: int) -> Decision:
+    scores = np.full((size, size), np.nan, np.float32)
+    scores[picks[:, 1], picks[:, 0]] = torch.sigmoid(best_logits).cpu().numpy()
+    place_map = torch.sigmoid(chosen_logits).cpu().numpy().astype(np.float32)
+    flat = int(np.argmax(chosen_logits.cpu().numpy()))
+    place = np.array([flat % size, flat // size], dtype=np.int64)
+    return Decision(pick=picks[k].copy(), place=place, score=float(scores[picks[k, 1], picks[k, 0]]),
+                    pick_scores=scores, place_map=place_map)
+
+
+def naive_decide(model: PickToPlace, observation, mask=None, stride: int = 1) -> Decision:
+    """Reference evaluation: one forward pass per candidate pick, full network, no batching."""
+    depth, mask = _as_inputs(observation, mask)
+    size, sigma = model.config.image_size, model.config.sigma
+    picks = candidate_picks(mask, stride)
+    device = next(model.parameters()).device
+    obs = torch.from_numpy(depth)[None, None].to(device)
+    best, maps = [], []
+    model.eval()
+    with torch.no_grad():
+        for p in picks:
+            pick_map = torch.from_numpy(gaussian_heatmaps(p[None].astype(np.float64), size, sigma))[None].to(device)
+            logits = model(obs, pick_map)[0, 0]
+            best.append(logits.max())
+            maps.append(logits)
+    best_t = torch.stack(best)
+    k = int(torch.argmax(best_t))
+    return _decision(picks, best_t, maps[k], k, size)
+
+
+class Policy:
+    """Batched, exact evaluation of a PickToPlace network over every pick on the cloth.
+
+    `batch_size` picks go through the network at once; `stride` subsamples the candidates (1 =
+    every mask pixel); `channels_last` (default) halves the CPU time. Small batches (16-32) beat
+    large ones on a 2-core CPU (the activations stay in cache; width-8 network, flat cloth: 0.58 s
+    at 32 vs 0.71 s at 128). On a GPU, pass a larger batch. The device is the model's.
+    """
+
+    def __init__(self, model: PickToPlace, batch_size: int = 32, stride: int = 1,
+                 channels_last: bool = True) -> None:
+        if not isinstance(model, PickToPlace):
+            raise TypeError(f"Policy needs a PickToPlace network, got {type(model).__name__}")
+        if int(batch_size) < 1:
+            raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        self.model = model.eval()
+        self.batch_size = int(batch_size)
+        self.stride = int(stride)
+        self.channels_last = bool(channels_last)
+        self.device = next(model.parameters()).device
+
+    @property
+    def size(self) -> int:
+        return self.model.config.image_size
+
+    def decide(self, observation, mask=None, stride: int | None = None) -> Decision:
+        """The pick and place for a 64x64 observation (an `Observation`, or a depth array + `mask`).
+
+        Raises ValueError for an empty mask.
+        """
+        depth, mask = _as_inputs(observation, mask)
+        if depth.shape != (self.size, self.size):
+            raise ValueError(f"observation must be {self.size}x{self.size}, got {depth.shape}")
+        picks = candidate_picks(mask, self.stride if stride is None else stride)
+        size, sigma = self.size, self.model.config.sigma
+        best_parts, chosen = [], None
+        best_value, best_index = -np.inf, 0
+        with torch.inference_mode():
+            obs = torch.from_numpy(depth)[None, None].to(self.device)
+            for start in range(0, len(picks), self.batch_size):
+                chunk = picks[start:start + self.batch_size]
+                maps = torch.from_numpy(gaussian_heatmaps(chunk.astype(np.float64), size, sigma))[:, None]
+                x = torch.cat([obs.expand(len(chunk), -1, -1, -1), maps.to(self.device)], dim=1)
+                if self.channels_last:
+                    x = x.contiguous(memory_format=torch.channels_last)
+                logits = self.model.body(x)[:, 0]  # (n, H, W): the network on its 2-channel input
+                top = logits.flatten(1).amax(dim=1)
+                best_parts.append(top)
+                j = int(torch.argmax(top))
+                if float(top[j]) > best_value:  # strict: the first maximum wins, as torch.argmax
+                    best_value, best_index, chosen = float(top[j]), start + j, logits[j].clone()
+            best = torch.cat(best_parts)
+        if chosen is None:
+            raise ValueError("the network gave no finite place logit for any pick (NaN weights or input?)")
+        return _decision(picks, best, chosen, best_index, self.size)
+
+    def act(self, frame, camera) -> PolicyAction:
+        """Observe a cloth-world `Frame` through `camera`, decide, and map the action to camera pixels
+        and table points (on the cloth's observed surface) for `world.pick_and_place`."""
+        observation = observe_frame(frame, camera)
+        decision = self.decide(observation)
+        geometry = ObservationGeometry.of(camera, self.size)
+        pick_uv = geometry.to_camera(decision.pick)
+        place_uv = geometry.to_camera(decision.place)
+        pick_xy = geometry.to_table(decision.pick, camera, observation)
+        place_xy = geometry.to_table(decision.place, camera, observation)
+        return PolicyAction(decision, observation, pick_uv, place_uv, pick_xy, place_xy,
+                            _grasp_width(observation, decision, geometry, camera))
+
+
+def _grasp_width(observation: Observation, decision: Decision, geometry: ObservationGeometry, camera) -> float:
+    """The paper's grasp width on the 64x64 mask (imports the cloth world only here)."""
+    from .world.actions import paper_grasp_width
+
+    config = getattr(camera, "config", None)
+    if config is None or not hasattr(config, "fx"):
+        raise TypeError(f"need a handfold.world.Camera to size the grasp, got {type(camera).__name__}")
+    pixel_size = geometry.crop[2] / geometry.size * float(config.distance) / float(config.fx)  # metres per 64x64 px
+    pick_rc = (int(decision.pick[1]), int(decision.pick[0]))
+    place_rc = (int(decision.place[1]), int(decision.place[0]))
+    return float(paper_grasp_width(observation.mask, pick_rc, place_rc, pixel_size))

@@ -1,0 +1,232 @@
+"""Training PickToPlace: Adam, BCE with logits on Gaussian place heatmaps, half negatives (torch).
+
+    train("outputs/dataset", "outputs/picktoplace.pt", TrainConfig(steps=2000))
+
+writes next to the checkpoint `out`:
+
+    out                  the best checkpoint so far (lowest validation error)
+    out.last.pt          the latest state: model, optimizer, RNG states, step, best error (resume)
+    out.log.jsonl        one JSON object per logged step (loss) and per validation
+    out.json             the run's config, data hash and final figures
+
+As the paper's code: Adam lr 1e-4, batch 16, BCE with logits against a Gaussian at the place,
+half of each batch a negative pick with an all-zero target (`PickPlaceDataset` makes them),
+validation every `validate_every` steps. Validation error = mean over validation samples of the
+squared pixel error of the full pick-and-place selection (the `Policy`, mask subsampled by
+`validation_stride`, 2 as the paper): |pick - demonstrated pick|^2 + |place - demonstrated place|^2
+in 64x64 pixels^2.
+
+Batches are a pure function of (seed, step): each epoch a seeded permutation of the training
+samples, cut into full batches, with the dataset's negatives drawn for that epoch. So a run stopped
+and resumed from `out.last.pt` gives the same weights as an uninterrupted run (bit for bit on CPU).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+import warnings
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.nn import functional as F
+
+from .dataset import HEATMAP_SIGMA, PickPlaceDataset, StoredDataset, load_dataset
+from .models import CheckpointError, ModelConfig, build_model, read_checkpoint, save_checkpoint
+from .policy import Policy
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything that determines a training run (saved with its checkpoints)."""
+
+    model: ModelConfig = field(default_factory=ModelConfig)
+    steps: int = 2000
+    batch_size: int = 16
+    lr: float = 1e-4
+    negative_ratio: float = 0.5
+    validate_every: int = 500
+    validation_stride: int = 2
+    validation_samples: int = 32  # validation observations scored (evenly spaced); 0 = all
+    log_every: int = 10
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("steps", "batch_size", "validate_every", "validation_stride", "log_every"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if not self.lr > 0:
+            raise ValueError(f"lr must be positive, got {self.lr}")
+        if self.model.architecture != "picktoplace":
+            raise ValueError(f"training here is for 'picktoplace', got {self.model.architecture!r}")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @staticmethod
+    def from_dict(data: dict) -> "TrainConfig":
+        data = dict(data)
+        data["model"] = ModelConfig.from_dict(data.get("model", {}))
+        return TrainConfig(**data)
+
+
+def run_paths(out: str | Path) -> dict[str, Path]:
+    """The files a run with best checkpoint `out` writes."""
+    out = Path(out)
+    stem = out.with_suffix("")
+    return {"best": out, "last": Path(f"{stem}.last.pt"), "log": Path(f"{stem}.log.jsonl"),
+            "config": Path(f"{stem}.json")}
+
+
+def pick_device(device: str | torch.device | None = None) -> torch.device:
+    """`device` if given, else CUDA when present, else CPU."""
+    if device is not None:
+        return torch.device(device)
+    return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+
+
+def _batch_indices(n: int, batch_size: int, seed: int, step: int) -> tuple[int, np.ndarray]:
+    """(epoch, sample indices) of training step `step`: a pure function of (seed, step)."""
+    per_epoch = max(1, n // batch_size)
+    epoch, k = divmod(step, per_epoch)
+    order = np.random.default_rng([seed, epoch, 0x5EED]).permutation(n)
+    if n < batch_size:  # a tiny dataset: repeat the permutation to fill one batch
+        order = np.resize(order, batch_size)
+    return epoch, order[k * batch_size:(k + 1) * batch_size]
+
+
+def _collate(dataset: PickPlaceDataset, indices: np.ndarray, device: torch.device) -> dict[str, torch.Tensor]:
+    items = [dataset[int(i)] for i in indices]
+    return {k: torch.stack([it[k] for it in items]).to(device) for k in ("observation", "pick_map", "target")}
+
+
+def validation_error(policy: Policy, stored: StoredDataset, samples: int = 0, stride: int = 2) -> dict[str, float]:
+    """Mean squared pixel error (64x64 px^2) of the policy's pick and place on validation samples.
+
+    `samples` > 0 scores that many evenly spaced validation samples; 0 scores all of them.
+    """
+    val = stored["validation"]
+    n = len(val["pick"])
+    if n == 0:
+        raise ValueError(f"dataset {stored.path} has no validation samples to validate on")
+    index = np.arange(n) if samples <= 0 or samples >= n else np.linspace(0, n - 1, samples).round().astype(int)
+    pick_se, place_se = [], []
+    for i in index:
+        d = policy.decide(val["observation"][i].astype(np.float32), val["mask"][i], stride=stride)
+        pick_se.append(float(np.sum((d.pick - val["pick"][i]) ** 2)))
+        place_se.append(float(np.sum((d.place - val["place"][i]) ** 2)))
+    pick_mse, place_mse = float(np.mean(pick_se)), float(np.mean(place_se))
+    return {"val_error": pick_mse + place_mse, "val_pick_se": pick_mse, "val_place_se": place_mse,
+            "val_samples": int(len(index))}
+
+
+def _write_text(path: Path, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
+    with os.fdopen(fd, "w") as f:
+        f.write(text)
+    os.chmod(tmp, 0o644)
+    os.replace(tmp, path)
+
+
+def _trim_log(path: Path, step: int) -> None:
+    """Keep only log lines up to `step` (what the resumed-from checkpoint had seen)."""
+    if not path.exists():
+        return
+    lines = [ln for ln in path.read_text().splitlines() if ln.strip() and json.loads(ln).get("step", 0) <= step]
+    _write_text(path, "".join(ln + "\n" for ln in lines))
+
+
+def train(data: str | Path | StoredDataset, out: str | Path, config: TrainConfig | None = None,
+          device: str | torch.device | None = None, resume: bool = True, progress: bool = True,
+          stop_after: int | None = None) -> dict:
+    """Train PickToPlace on the dataset `data`; best checkpoint to `out` (see the module docstring).
+
+    With `resume` and an existing `out.last.pt` of the same config, training continues from it.
+    `stop_after` ends the run early after that many steps in total (simulates an interruption; the
+    last checkpoint is written). Returns a summary dict (steps, final loss, best validation error).
+    """
+    from tqdm import tqdm
+
+    config = config or TrainConfig()
+    device = pick_device(device)
+    stored = data if isinstance(data, StoredDataset) else load_dataset(data)
+    dataset = PickPlaceDataset(stored, split="train", negative_ratio=config.negative_ratio,
+                               sigma=config.model.sigma, seed=config.seed)
+    if len(dataset) == 0:
+        raise ValueError(f"dataset {stored.path} has no training samples")
+    if abs(config.model.sigma - HEATMAP_SIGMA) > 1e-9:
+        warnings.warn(f"training with sigma {config.model.sigma}, not HEATMAP_SIGMA {HEATMAP_SIGMA}: the policy "
+                      f"will feed the checkpoint's own sigma", stacklevel=2)
+    paths = run_paths(out)
+    paths["best"].parent.mkdir(parents=True, exist_ok=True)
+
+    model = build_model(config.model, seed=config.seed).to(device)
+    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
+    step, best_error = 0, math.inf
+    data_hash = stored.manifest.get("content_sha256")
+    if resume and paths["last"].exists():
+        state = read_checkpoint(paths["last"], map_location=device)
+        if state.get("train_config") != config.to_dict() or state.get("data_sha256") != data_hash:
+            raise CheckpointError(f"{paths['last']} belongs to another run (config or dataset differ); "
+                                  f"delete it or pass resume=False")
+        model.load_state_dict(state["state_dict"])
+        optimizer.load_state_dict(state["optimizer"])
+        # batches do not draw from torch's RNG; restored so that anything random in the model would resume too
+        torch.set_rng_state(state["torch_rng"])
+        step, best_error = int(state["step"]), float(state["best_error"])
+        _trim_log(paths["log"], step)
+    elif paths["log"].exists():
+        paths["log"].unlink()
+
+    policy = Policy(model)
+    end = config.steps if stop_after is None else min(config.steps, int(stop_after))
+    log = paths["log"].open("a")
+    extra_common = {"train_config": config.to_dict(), "data_sha256": data_hash}
+    loss_value, started = math.nan, time.perf_counter()
+    try:
+        with tqdm(total=config.steps, initial=step, desc="training", unit="step", file=sys.stderr,
+                  disable=not progress) as bar:
+            while step < end:
+                model.train()
+                epoch, indices = _batch_indices(len(dataset), config.batch_size, config.seed, step)
+                dataset.set_epoch(epoch)
+                batch = _collate(dataset, indices, device)
+                logits = model(batch["observation"], batch["pick_map"])
+                loss = F.binary_cross_entropy_with_logits(logits, batch["target"])
+                optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                optimizer.step()
+                step += 1
+                loss_value = float(loss.detach())
+                bar.update(1)
+                bar.set_postfix(loss=f"{loss_value:.4f}")
+                if step % config.log_every == 0 or step == config.steps:
+                    log.write(json.dumps({"step": step, "loss": loss_value}) + "\n")
+                if step % config.validate_every == 0 or step == config.steps:
+                    model.eval()
+                    metrics = validation_error(policy, stored, config.validation_samples, config.validation_stride)
+                    improved = metrics["val_error"] < best_error
+                    if improved:
+                        best_error = metrics["val_error"]
+                        save_checkpoint(paths["best"], model, {**extra_common, "step": step, **metrics})
+                    log.write(json.dumps({"step": step, **metrics, "best": improved}) + "\n")
+                log.flush()
+                if step % config.validate_every == 0 or step == end:
+                    save_checkpoint(paths["last"], model, {
+                        **extra_common, "optimizer": optimizer.state_dict(), "torch_rng": torch.get_rng_state(),
+                        "step": step, "best_error": best_error})
+    finally:
+        log.close()
+    summary = {"steps": step, "final_loss": loss_value, "best_val_error": best_error,
+               "seconds": time.perf_counter() - started, "device": str(device),
+               "checkpoint": str(paths["best"]), "data_sha256": data_hash,
+               "train_config": config.to_dict()}
+    if step >= config.steps:
+        _write_text(paths["config"], json.dumps(summary, indent=2) + "\n")
+    return summary

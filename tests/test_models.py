@@ -1,0 +1,85 @@
+"""handfold.models: shapes, configs that rebuild their network, weights-only checkpoints."""
+
+import json
+
+import pytest
+import torch
+
+from handfold.models import (CheckpointError, ModelConfig, PickPlace, PickToPlace, build_model, load_checkpoint,
+                             save_checkpoint)
+
+
+@pytest.mark.parametrize("skips", [False, True])
+def test_picktoplace_maps_two_channels_to_place_logits(skips):
+    model = PickToPlace(ModelConfig(width=4, depth=2, skips=skips))
+    out = model(torch.rand(3, 1, 64, 64), torch.rand(3, 1, 64, 64))
+    assert out.shape == (3, 1, 64, 64)
+
+
+@pytest.mark.parametrize("skips", [False, True])
+def test_pickplace_baseline_gives_pick_and_place_maps(skips):
+    model = PickPlace(ModelConfig(architecture="pickplace", width=4, depth=2, skips=skips))
+    assert model(torch.rand(2, 1, 64, 64)).shape == (2, 2, 64, 64)
+
+
+def test_skips_change_the_network():
+    a = build_model(ModelConfig(width=4, depth=2, skips=False), seed=0)
+    b = build_model(ModelConfig(width=4, depth=2, skips=True), seed=0)
+    assert sum(p.numel() for p in b.parameters()) > sum(p.numel() for p in a.parameters())
+
+
+def test_wrong_input_shape_is_refused():
+    with pytest.raises(ValueError, match="pick_map"):
+        PickToPlace(ModelConfig(width=4, depth=2))(torch.rand(1, 1, 64, 64), torch.rand(1, 2, 64, 64))
+
+
+def test_bad_configs_are_refused():
+    with pytest.raises(ValueError, match="architecture"):
+        ModelConfig(architecture="transporter")
+    with pytest.raises(ValueError, match="divisible"):
+        ModelConfig(image_size=60, depth=3)
+    with pytest.raises(ValueError, match="unknown"):
+        ModelConfig.from_dict({"width": 4, "colour": "red"})
+    with pytest.raises(ValueError, match="needs architecture"):
+        PickToPlace(ModelConfig(architecture="pickplace"))
+
+
+def test_config_round_trips_through_json():
+    config = ModelConfig(width=6, depth=2, skips=True, sigma=2.5)
+    assert ModelConfig.from_dict(json.loads(json.dumps(config.to_dict()))) == config
+
+
+def test_seeded_build_is_reproducible_and_leaves_global_rng_alone():
+    state = torch.get_rng_state()
+    a, b = (build_model(ModelConfig(width=4, depth=2), seed=7) for _ in range(2))
+    assert torch.equal(torch.get_rng_state(), state)
+    assert all(torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values()))
+
+
+def test_checkpoint_rebuilds_itself_with_weights_only(tmp_path):
+    model = build_model(ModelConfig(width=4, depth=2, skips=True), seed=1)
+    path = save_checkpoint(tmp_path / "m.pt", model, {"step": 3, "note": "hi"})
+    raw = torch.load(path, weights_only=True)
+    assert json.loads(json.dumps(raw["config"])) == raw["config"]
+    loaded, data = load_checkpoint(path, architecture="picktoplace")
+    assert loaded.config == model.config and data["step"] == 3
+    x = torch.rand(1, 1, 64, 64)
+    with torch.no_grad():
+        assert torch.equal(loaded(x, x), model.eval()(x, x))
+    assert not list(tmp_path.glob("*.tmp"))
+
+
+def test_wrong_architecture_missing_and_corrupt_checkpoints_are_clear_errors(tmp_path):
+    path = save_checkpoint(tmp_path / "b.pt", PickPlace(ModelConfig(architecture="pickplace", width=4, depth=1)))
+    with pytest.raises(CheckpointError, match="'pickplace' network, not 'picktoplace'"):
+        load_checkpoint(path, architecture="picktoplace")
+    with pytest.raises(CheckpointError, match="does not exist"):
+        load_checkpoint(tmp_path / "none.pt")
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(path.read_bytes()[:100])
+    with pytest.raises(CheckpointError, match="cannot be read"):
+        load_checkpoint(bad)
+    foreign = tmp_path / "foreign.pt"
+    torch.save({"weights": torch.zeros(2)}, foreign)
+    with pytest.raises(CheckpointError, match="lacks"):
+        load_checkpoint(foreign)

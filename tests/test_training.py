@@ -1,0 +1,78 @@
+"""handfold.training: a tiny run on two shipped episodes runs, logs, checkpoints and resumes exactly."""
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+import torch
+
+from handfold.dataset import AugmentConfig, DatasetConfig, build_dataset, load_dataset
+from handfold.models import CheckpointError, ModelConfig, load_checkpoint
+from handfold.training import TrainConfig, run_paths, train
+
+EPISODES = Path(__file__).resolve().parents[1] / "data" / "episodes"
+TINY = TrainConfig(model=ModelConfig(width=4, depth=2), steps=12, validate_every=6, validation_samples=2,
+                   validation_stride=4, log_every=2, seed=3)
+
+
+@pytest.fixture(scope="module")
+def tiny_dataset(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ds") / "tiny"
+    config = DatasetConfig(validation=1, augment=replace(AugmentConfig(), factor=2))
+    build_dataset([EPISODES / "episode_000.json", EPISODES / "episode_001.json"], out, config, progress=False)
+    return load_dataset(out)
+
+
+def _log(path):
+    return [json.loads(line) for line in Path(path).read_text().splitlines()]
+
+
+def test_tiny_run_trains_logs_and_checkpoints(tiny_dataset, tmp_path):
+    config = replace(TINY, steps=30, validate_every=15, lr=1e-3)
+    summary = train(tiny_dataset, tmp_path / "p.pt", config, device="cpu", progress=False)
+    paths = run_paths(tmp_path / "p.pt")
+    assert summary["steps"] == 30 and all(p.exists() for p in paths.values())
+    losses = [r["loss"] for r in _log(paths["log"]) if "loss" in r]
+    assert losses[-1] < losses[0]
+    vals = [r for r in _log(paths["log"]) if "val_error" in r]
+    assert [r["step"] for r in vals] == [15, 30]
+    model, data = load_checkpoint(paths["best"], architecture="picktoplace")
+    assert data["val_error"] == pytest.approx(min(r["val_error"] for r in vals))
+    assert json.loads(paths["config"].read_text())["steps"] == 30
+
+
+def test_resumed_run_equals_uninterrupted(tiny_dataset, tmp_path):
+    whole = train(tiny_dataset, tmp_path / "a.pt", TINY, device="cpu", progress=False)
+    train(tiny_dataset, tmp_path / "b.pt", TINY, device="cpu", progress=False, stop_after=5)
+    resumed = train(tiny_dataset, tmp_path / "b.pt", TINY, device="cpu", progress=False)
+    assert resumed["final_loss"] == whole["final_loss"]
+    a = torch.load(run_paths(tmp_path / "a.pt")["last"], weights_only=True)
+    b = torch.load(run_paths(tmp_path / "b.pt")["last"], weights_only=True)
+    assert a["step"] == b["step"] == TINY.steps
+    assert all(torch.equal(a["state_dict"][k], b["state_dict"][k]) for k in a["state_dict"])
+    assert _log(run_paths(tmp_path / "a.pt")["log"]) == _log(run_paths(tmp_path / "b.pt")["log"])
+
+
+def test_resume_refuses_another_runs_checkpoint(tiny_dataset, tmp_path):
+    train(tiny_dataset, tmp_path / "c.pt", TINY, device="cpu", progress=False, stop_after=2)
+    with pytest.raises(CheckpointError, match="another run"):
+        train(tiny_dataset, tmp_path / "c.pt", replace(TINY, lr=1e-3), device="cpu", progress=False)
+
+
+def test_train_config_round_trips():
+    assert TrainConfig.from_dict(json.loads(json.dumps(TINY.to_dict()))) == TINY
+    with pytest.raises(ValueError, match="picktoplace"):
+        TrainConfig(model=ModelConfig(architecture="pickplace"))
+
+
+def test_cli_train_runs_and_reports_bad_input(tiny_dataset, tmp_path, capsys):
+    from handfold.cli import main
+
+    assert main(["train", "--data", str(tmp_path / "missing"), "--steps", "2", "--out", str(tmp_path / "x.pt")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert main(["train", "--model", "pickplace", "--data", str(tiny_dataset.path), "--out", str(tmp_path / "x.pt")]) == 2
+    args = ["train", "--data", str(tiny_dataset.path), "--steps", "3", "--width", "4", "--depth", "2",
+            "--validate-every", "3", "--validation-samples", "1", "--device", "cpu", "--out", str(tmp_path / "p.pt")]
+    assert main(args) == 0
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["steps"] == 3
