@@ -75,7 +75,11 @@ def record_episode(spec: EpisodeSpec, out: str | Path, overwrite: bool = False,
 
     gt_actions: list[dict] = []
     stills: list[list[int]] = []
-    writer = RecordingWriter(out, info, spec.timing.fps, overwrite=overwrite, depth_every=DEPTH_EVERY)
+    try:
+        writer = RecordingWriter(out, info, spec.timing.fps, overwrite=overwrite, depth_every=DEPTH_EVERY)
+    except BaseException:
+        renderer.close()
+        raise
     cache: dict[str, object] = {"positions": None, "frame": None}
     visibility: list[int] = []
     still_truth: list[bool] = []
@@ -95,7 +99,7 @@ def record_episode(spec: EpisodeSpec, out: str | Path, overwrite: bool = False,
             if f.hand is not None:
                 hand = renderer.render(f.hand.pose, f.hand.wrist, f.hand.quat)
             visibility.append(renderer.visibility() if hand is not None else 0)
-            # truly still: no part of the hand in view and the cloth exactly as in the previous frame
+            # truly still: no pixel of the hand in view, now or in the last frame, and the cloth at rest
             seen = hand is not None and bool(hand.mask.any())  # any pixel of hand, arm or sleeve
             still_truth.append(not seen and not cloth_moved and not last_seen[0])
             last_seen[0] = seen
