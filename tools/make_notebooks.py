@@ -54,6 +54,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
+from handfold.io import write_json_atomic
 from handfold.world import ClothWorld, ScriptedDemonstrator, cloth_mask, crumpled, episode_success
 from handfold.world.metrics import rasterize
 
@@ -189,9 +190,7 @@ out = Path(output_dir)
 out.mkdir(parents=True, exist_ok=True)
 summary = {"seed": seed, "actions": len(actions), "isc": isc, "best_iou": history[best].iou, "success": success,
            "steps": [h.to_dict() for h in history], "episode_actions": [a.to_dict() for a in actions]}
-tmp = out / "00_cloth_world.json.tmp"
-tmp.write_text(json.dumps(summary, indent=2))
-tmp.replace(out / "00_cloth_world.json")
+write_json_atomic(out / "00_cloth_world.json", summary, indent=2)
 print("wrote", out / "00_cloth_world.json")
 """),
 ]
@@ -232,6 +231,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
+from handfold.io import write_json_atomic
 from handfold.recording import load_ground_truth, open_recording
 from handfold.tracking import TrackerConfig, extract_episode, pinch_signal, track_hands
 from handfold.widgets import FrameScrubber, draw_frame, draw_signal
@@ -369,9 +369,7 @@ scrubber
 out = Path(output_dir)
 out.mkdir(parents=True, exist_ok=True)
 path = episode.save(out / "01_episode.json")
-tmp = out / "01_hand_tracking.json.tmp"
-tmp.write_text(json.dumps(report, indent=2))
-tmp.replace(out / "01_hand_tracking.json")
+write_json_atomic(out / "01_hand_tracking.json", report, indent=2)
 print("wrote", path, "and", out / "01_hand_tracking.json")
 print("the whole recording set: `handfold track data/recordings/episode_000 --out ...` per episode")
 """),
@@ -426,6 +424,7 @@ from handfold.dataset import (HEATMAP_SIGMA, HEIGHT_RANGE, AugmentConfig, Datase
                               augment_action, build_dataset, label_episode, load_dataset, random_negative_pick,
                               resolve_recording)
 from handfold.dataset.visuals import augmentation_before_after, heatmap_panel, sample_grid
+from handfold.io import write_json_atomic
 from handfold.recording import open_recording
 from handfold.tracking import Episode
 
@@ -585,9 +584,7 @@ print({k: tuple(v.shape) for k, v in batch.items()})
 print(f"negatives in this batch: {int(batch['negative'].sum())} of 16")
 summary = {"dataset": str(target), "episodes": len(files), **manifest["counts"], "snap_px": manifest["snap_px"],
            "content_sha256": manifest["content_sha256"], "heatmap_sigma": HEATMAP_SIGMA}
-tmp = out / "02_building_the_dataset.json.tmp"
-tmp.write_text(json.dumps(summary, indent=2))
-tmp.replace(out / "02_building_the_dataset.json")
+write_json_atomic(out / "02_building_the_dataset.json", summary, indent=2)
 print("wrote", target / "manifest.json", "and", out / "02_building_the_dataset.json")
 """),
 ]
@@ -642,6 +639,7 @@ import numpy as np
 import torch
 
 from handfold.dataset import AugmentConfig, DatasetConfig, build_dataset, load_dataset
+from handfold.io import write_json_atomic
 from handfold.models import ModelConfig, PickToPlace, count_parameters, load_checkpoint
 from handfold.policy import Policy
 from handfold.training import TrainConfig, run_paths, train
@@ -728,9 +726,7 @@ result = {"checkpoint": str(checkpoint), "steps": summary["steps"], "final_loss"
           "best_val_error": summary["best_val_error"], "model": model_config.to_dict(),
           "shown_checkpoint": str(shown if shown.is_file() else checkpoint),
           "example": {"pick": decision.pick.tolist(), "place": decision.place.tolist(), "score": decision.score}}
-tmp = out / "03_pick_conditioned_training.json.tmp"
-tmp.write_text(json.dumps(result, indent=2))
-tmp.replace(out / "03_pick_conditioned_training.json")
+write_json_atomic(out / "03_pick_conditioned_training.json", result, indent=2)
 print("wrote", out / "03_pick_conditioned_training.json")
 """),
 ]

@@ -64,12 +64,10 @@ def _demonstrate(args: argparse.Namespace) -> int:
         "steps": [h.to_dict() for h in history],
         "episode_actions": actions,
     }
-    text = json.dumps(summary, indent=2)
     if args.json:
-        path = Path(args.json)
-        tmp = path.with_suffix(path.suffix + ".tmp")
-        tmp.write_text(text)
-        tmp.replace(path)
+        from .io import write_json_atomic
+
+        write_json_atomic(args.json, summary, indent=2)
     print(json.dumps({k: summary[k] for k in ("seed", "actions", "isc", "iou", "success")}))
     return 0
 

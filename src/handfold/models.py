@@ -15,8 +15,6 @@ Each model carries its `ModelConfig`, so a checkpoint rebuilds itself: `save_che
 
 from __future__ import annotations
 
-import os
-import tempfile
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
@@ -25,6 +23,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from .dataset import HEATMAP_SIGMA, OBSERVATION_SIZE
+from .io import write_atomic
 
 #: Architecture name -> (input channels, output channels).
 ARCHITECTURES: dict[str, tuple[int, int]] = {"picktoplace": (2, 1), "pickplace": (1, 2)}
@@ -190,18 +189,7 @@ def save_checkpoint(path: str | Path, model: _Model, extra: dict | None = None) 
     payload = {"state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()},
                "config": model.config.to_dict(), **extra}
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            torch.save(payload, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)  # mkstemp makes 0600 files; a checkpoint is meant to be shared
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return write_atomic(path, lambda f: torch.save(payload, f), binary=True)
 
 
 def read_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict:

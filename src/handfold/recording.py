@@ -37,6 +37,8 @@ from typing import Iterator
 import cv2
 import numpy as np
 
+from .io import write_json_atomic
+
 FORMAT = "handfold-recording"
 VERSION = 1
 GROUND_TRUTH = "ground_truth.json"
@@ -44,20 +46,6 @@ GROUND_TRUTH = "ground_truth.json"
 
 class RecordingError(ValueError):
     """A recording folder or video that cannot be read as one; the message says what is wrong."""
-
-
-def write_json_atomic(path: Path, data: dict) -> None:
-    """Write JSON to `path` through a temporary file and a rename (never a half-written file)."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(data, f, indent=1)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 # ---------------------------------------------------------------------- camera
@@ -295,8 +283,9 @@ class RecordingWriter:
 
 
 # ---------------------------------------------------------------------- reader
-def _read_video(path: Path, gray: bool = False) -> np.ndarray:
-    """Every frame of a video file as an array (T, H, W, 3) RGB uint8, or (T, H, W) for `gray`."""
+def _read_video(path: Path, gray: bool = False) -> tuple[np.ndarray, float]:
+    """Every frame of a video file as an array (T, H, W, 3) RGB uint8, or (T, H, W) for `gray`,
+    and the frame rate the file states (0 when it states none)."""
     if not path.exists():
         raise RecordingError(f"video {path} does not exist")
     if path.stat().st_size == 0:
@@ -305,6 +294,7 @@ def _read_video(path: Path, gray: bool = False) -> np.ndarray:
     if not cap.isOpened():
         raise RecordingError(f"cannot open video {path}: corrupt, or a codec OpenCV lacks")
     frames = []
+    fps = cap.get(cv2.CAP_PROP_FPS)
     try:
         while True:
             ok, frame = cap.read()
@@ -315,7 +305,7 @@ def _read_video(path: Path, gray: bool = False) -> np.ndarray:
         cap.release()
     if not frames:
         raise RecordingError(f"video {path} has no readable frames (corrupt or empty)")
-    return np.ascontiguousarray(np.stack(frames))
+    return np.ascontiguousarray(np.stack(frames)), float(fps) if fps and math.isfinite(fps) else 0.0
 
 
 class VideoFrames:
@@ -323,11 +313,8 @@ class VideoFrames:
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
-        self.rgb = _read_video(self.path)
-        cap = cv2.VideoCapture(str(self.path))
-        fps = cap.get(cv2.CAP_PROP_FPS)
-        cap.release()
-        self.fps = float(fps) if fps and math.isfinite(fps) and fps > 0 else 30.0
+        self.rgb, fps = _read_video(self.path)
+        self.fps = fps if fps > 0 else 30.0
         self.timestamps = np.arange(len(self.rgb)) / self.fps
 
     @property
@@ -360,10 +347,10 @@ class Recording:
             raise RecordingError(f"{cam} is not valid JSON: {err}") from err
         meta = self.path / "recording.json"
         self.info = json.loads(meta.read_text()) if meta.exists() else {}
-        self.rgb = _read_video(self.path / "rgb.mp4")
+        self.rgb, _ = _read_video(self.path / "rgb.mp4")
         self.depth_units = self._load_depth()
         ir_path = self.path / "ir.mp4"
-        self.ir = _read_video(ir_path, gray=True) if ir_path.exists() else None
+        self.ir = _read_video(ir_path, gray=True)[0] if ir_path.exists() else None
         self.timestamps = self._load_timestamps()
         n = len(self.rgb)
         lengths = {"rgb": n, "timestamps": len(self.timestamps)}

@@ -353,7 +353,7 @@ class Episode:
         return Episode(**fields_)
 
     def save(self, path: str | Path) -> Path:
-        from .recording import write_json_atomic
+        from .io import write_json_atomic
 
         path = Path(path)
         write_json_atomic(path, self.to_dict())

@@ -25,9 +25,7 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import sys
-import tempfile
 import time
 import warnings
 from dataclasses import asdict, dataclass, field
@@ -38,6 +36,7 @@ import torch
 from torch.nn import functional as F
 
 from .dataset import HEATMAP_SIGMA, PickPlaceDataset, StoredDataset, load_dataset
+from .io import write_text_atomic
 from .models import CheckpointError, ModelConfig, build_model, read_checkpoint, save_checkpoint
 from .policy import Policy
 
@@ -126,20 +125,12 @@ def validation_error(policy: Policy, stored: StoredDataset, samples: int = 0, st
             "val_samples": int(len(index))}
 
 
-def _write_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        f.write(text)
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, path)
-
-
 def _trim_log(path: Path, step: int) -> None:
     """Keep only log lines up to `step` (what the resumed-from checkpoint had seen)."""
     if not path.exists():
         return
     lines = [ln for ln in path.read_text().splitlines() if ln.strip() and json.loads(ln).get("step", 0) <= step]
-    _write_text(path, "".join(ln + "\n" for ln in lines))
+    write_text_atomic(path, "".join(ln + "\n" for ln in lines))
 
 
 def train(data: str | Path | StoredDataset, out: str | Path, config: TrainConfig | None = None,
@@ -228,5 +219,5 @@ def train(data: str | Path | StoredDataset, out: str | Path, config: TrainConfig
                "checkpoint": str(paths["best"]), "data_sha256": data_hash,
                "train_config": config.to_dict()}
     if step >= config.steps:
-        _write_text(paths["config"], json.dumps(summary, indent=2) + "\n")
+        write_text_atomic(paths["config"], json.dumps(summary, indent=2) + "\n")
     return summary

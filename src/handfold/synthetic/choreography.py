@@ -124,7 +124,7 @@ class Choreographer:
         inside = (uvz[:, 0] > -reach) & (uvz[:, 0] < w - 1 + reach) & (uvz[:, 1] > -reach) & (uvz[:, 1] < h - 1 + reach)
         return not bool(np.any(inside))
 
-    def _offscreen(self, target: np.ndarray, yaw: float, quat: np.ndarray, direction: float) -> np.ndarray:
+    def _offscreen(self, target: np.ndarray, quat: np.ndarray, direction: float) -> np.ndarray:
         """A wrist position beyond the image border, reached from `target` going `direction` (radians)."""
         away = np.array([math.cos(direction), math.sin(direction), 0.0])
         base = self._wrist_for(target, self.open, quat)
@@ -156,7 +156,7 @@ class Choreographer:
         pick, place = np.asarray(result.pick, float), np.asarray(result.place, float)
         hover = pick + np.array([0.0, 0.0, float(self.rng.uniform(*t.hover_height))])
         enter_dir = yaw + math.pi + float(self.rng.normal(0.0, math.radians(15)))
-        start_wrist = self._offscreen(hover, yaw, quat, enter_dir)
+        start_wrist = self._offscreen(hover, quat, enter_dir)
         hover_wrist = self._wrist_for(hover, self.open, quat)
 
         # enter: open hand from beyond the border to above the pick point
@@ -198,7 +198,7 @@ class Choreographer:
             pose = HandPose.blend(self.pinch, self.open, k / n_release)
             lift = np.array([0.0, 0.0, 0.02 * k / n_release])
             hand_path.append(HandState(pose, release_wrist + lift, quat))
-        exit_wrist = self._offscreen(place + np.array([0.0, 0.0, 0.05]), yaw, quat,
+        exit_wrist = self._offscreen(place + np.array([0.0, 0.0, 0.05]), quat,
                                      yaw + math.pi + float(self.rng.normal(0.0, math.radians(25))))
         from_wrist = hand_path[-1].wrist
         if self.leave_view:

@@ -15,7 +15,8 @@ from typing import Callable
 
 import numpy as np
 
-from ..recording import CameraInfo, RecordingWriter, write_json_atomic
+from ..io import write_json_atomic
+from ..recording import CameraInfo, RecordingWriter
 from ..world import ClothWorld, ScriptedDemonstrator, crumpled, episode_success
 from ..world.actions import pick_and_place
 from ..world.config import CameraConfig, WorldConfig

@@ -78,6 +78,9 @@ class HandRenderer:
         self.data = mujoco.MjData(self.model)
         self.kinematics = HandKinematics(style)
         self.kinematics.model = self.model  # same bodies and joints; this one has the camera too
+        arm = {self.model.geom(n).id for n in ("forearm", "sleeve")
+               if mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, n) >= 0}
+        self._hand_geoms = np.array([g for g in range(self.model.ngeom) if g not in arm])
 
     def close(self) -> None:
         self.renderer.close()
@@ -99,12 +102,8 @@ class HandRenderer:
     def visibility(self) -> int:
         """After a render: 2 if the whole hand (palm and fingers, not the forearm) is in the image,
         1 if part of it is, 0 if none (ground truth for the detection benchmark)."""
-        import mujoco
-
         h, w = self.camera.image_size
-        arm = {self.model.geom(n).id for n in ("forearm", "sleeve") if mujoco.mj_name2id(
-            self.model, mujoco.mjtObj.mjOBJ_GEOM, n) >= 0}
-        keep = [g for g in range(self.model.ngeom) if g not in arm]
+        keep = self._hand_geoms
         uvz = self.camera.project(self.data.geom_xpos[keep])
         r = self.camera.config.fx * self.model.geom_rbound[keep] / uvz[:, 2]
         fully = (uvz[:, 0] - r >= 0) & (uvz[:, 0] + r <= w - 1) & (uvz[:, 1] - r >= 0) & (uvz[:, 1] + r <= h - 1)

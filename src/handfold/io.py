@@ -1,0 +1,40 @@
+"""Atomic file writes: a file appears complete or not at all (temp file + rename), readable by all."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import IO, Callable
+
+
+def write_atomic(path: str | Path, write: Callable[[IO], None], binary: bool = False) -> Path:
+    """Call `write(f)` on a temporary file beside `path`, then rename it into place.
+
+    An interruption leaves the old file (or none) and no partial one. The result is mode 0644
+    (`mkstemp` makes 0600 files; data and checkpoints are meant to be shared).
+    """
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb" if binary else "w") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def write_json_atomic(path: str | Path, data: dict, indent: int | None = 1) -> Path:
+    """Write JSON to `path` atomically."""
+    return write_atomic(path, lambda f: json.dump(data, f, indent=indent))
+
+
+def write_text_atomic(path: str | Path, text: str) -> Path:
+    """Write text to `path` atomically."""
+    return write_atomic(path, lambda f: f.write(text))
