@@ -1,12 +1,20 @@
-"""Benchmark of the PickToPlace policy: seconds per decision over every pick on the cloth.
+"""Benchmark of the PickToPlace policy: seconds per decision, and agreement with the exact answer.
 
     python benchmarks/policy_latency.py [--checkpoint data/checkpoints/picktoplace.pt] [--repeats 5]
                                         [--batch-size 32] [--threads N] [--device cpu]
+                                        [--dataset DIR] [--agreement-samples 200]
 
-Observes the flat cloth of the cloth world (~1,300 mask pixels of 64x64) and a crumpled one, and
-times `Policy.decide` (batched, channels_last, inference_mode) against `naive_decide` (one pick at a
-time) on the flat cloth. Agreement = fraction of the observations where both choose the same pick
-and place. Without the checkpoint, a randomly initialised network of the shipped size is timed.
+Timing: the flat cloth of the cloth world (~1,300 mask pixels of 64x64). `decision_s_median` is the
+default `Policy.decide` (coarse-to-fine search, batched, channels_last, inference_mode);
+`exhaustive_s_median` the batched exhaustive search over every mask pixel; `naive_s_median` the
+straightforward evaluation, one pick at a time through the whole network (`naive_decide`).
+`speedup` = naive / decision.
+
+Agreement: the fraction of validation observations (of `--dataset`, by default a dataset built
+from data/episodes into a temporary folder, augmented x5 so that rotated, scaled and mirrored cloths
+count too) where the coarse-to-fine search chooses the same pick and place as the exhaustive one;
+`exhaustive_naive_agreement` checks the exhaustive search against one-at-a-time evaluation on the
+flat and a crumpled cloth. Without the checkpoint, a randomly initialised network is used.
 `--threads` sets torch's thread count (1 is far faster when another process shares the cores).
 Progress goes to stderr; the last stdout line is one JSON object.
 """
@@ -36,6 +44,8 @@ def main() -> None:
     parser.add_argument("--batch-size", type=int, default=32)
     parser.add_argument("--threads", type=int, help="torch threads (default: torch's own choice)")
     parser.add_argument("--device", help="cpu or cuda (default: cuda when present)")
+    parser.add_argument("--dataset", help="dataset folder whose validation split measures agreement")
+    parser.add_argument("--agreement-samples", type=int, default=200)
     args = parser.parse_args()
 
     import numpy as np
@@ -73,23 +83,61 @@ def main() -> None:
         return statistics.median(times), result
 
     policy.decide(flat)  # warm-up
-    decision_s, _ = timed(lambda: policy.decide(flat), args.repeats)
-    _log(f"policy: {decision_s:.3f} s per decision on {int(flat.mask.sum())} mask pixels")
-    agree = []
-    naive_s = None
+    decision_s, fast = timed(lambda: policy.decide(flat), args.repeats)
+    exhaustive_s, _ = timed(lambda: policy.decide(flat, search="exhaustive"), args.repeats)
+    _log(f"policy: {decision_s:.3f} s per decision (coarse-to-fine, {int(np.isfinite(fast.pick_scores).sum())} "
+         f"picks scored), {exhaustive_s:.3f} s exhaustive, on {int(flat.mask.sum())} mask pixels")
+    exact_agree, naive_s = [], None
     for k, obs in enumerate(observations):
-        fast = policy.decide(obs)
+        exact = policy.decide(obs, search="exhaustive")
         seconds, naive = timed(lambda: naive_decide(model, obs), args.naive_repeats if k == 0 else 1)
         naive_s = seconds if k == 0 else naive_s
-        agree.append(bool(np.array_equal(fast.pick, naive.pick) and np.array_equal(fast.place, naive.place)))
-        _log(f"observation {k}: naive {seconds:.2f} s, same pick and place: {agree[-1]}")
+        exact_agree.append(bool(np.array_equal(exact.pick, naive.pick) and np.array_equal(exact.place, naive.place)))
+        _log(f"observation {k}: naive {seconds:.2f} s, exhaustive gives the same pick and place: {exact_agree[-1]}")
+
+    agree, scored_share = _agreement(policy, args.dataset, args.agreement_samples)
     print(json.dumps({
-        "mask_pixels": int(flat.mask.sum()), "decision_s_median": decision_s, "naive_s_median": naive_s,
-        "speedup": naive_s / decision_s, "agreement": float(np.mean(agree)), "observations": len(agree),
+        "mask_pixels": int(flat.mask.sum()), "decision_s_median": decision_s, "search": policy.search,
+        "exhaustive_s_median": exhaustive_s, "naive_s_median": naive_s,
+        "naive": "one pick at a time through the whole network",
+        "speedup": naive_s / decision_s, "agreement": float(np.mean(agree)), "agreement_observations": len(agree),
+        "scored_share_mean": float(np.mean(scored_share)),
+        "exhaustive_naive_agreement": float(np.mean(exact_agree)),
         "batch_size": args.batch_size, "model": model.config.to_dict(), "parameters": count_parameters(model),
         "checkpoint": source, "device": str(device), "torch_threads": torch.get_num_threads(),
         "cores": os.cpu_count(),
     }))
+
+
+def _agreement(policy, dataset: str | None, samples: int):
+    """Per validation observation: same pick and place as the exhaustive search? and the share of
+    mask pixels the coarse-to-fine search scored."""
+    import tempfile
+    from dataclasses import replace
+
+    import numpy as np
+
+    from handfold.dataset import AugmentConfig, DatasetConfig, build_dataset, load_dataset
+
+    with tempfile.TemporaryDirectory() as tmp:
+        if dataset is None:
+            dataset = Path(tmp) / "dataset"
+            _log("building a validation dataset from data/episodes (augmented x5) ...")
+            build_dataset(sorted((ROOT / "data" / "episodes").glob("*.json")), dataset,
+                          DatasetConfig(augment=replace(AugmentConfig(), factor=5)), progress=False)
+        val = load_dataset(dataset)["validation"]
+        n = len(val["pick"])
+        index = np.linspace(0, n - 1, min(samples, n)).round().astype(int)
+        agree, share = [], []
+        for k, i in enumerate(index):
+            obs, mask = val["observation"][i].astype(np.float32), val["mask"][i]
+            fast = policy.decide(obs, mask)
+            exact = policy.decide(obs, mask, search="exhaustive")
+            agree.append(bool(np.array_equal(fast.pick, exact.pick) and np.array_equal(fast.place, exact.place)))
+            share.append(float(np.isfinite(fast.pick_scores).sum() / mask.sum()))
+            if (k + 1) % 25 == 0:
+                _log(f"agreement {np.mean(agree):.3f} on {k + 1} validation observations")
+    return agree, share
 
 
 if __name__ == "__main__":

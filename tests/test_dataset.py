@@ -1,6 +1,7 @@
 """handfold.dataset: observations, labels, augmentation (each transform), heatmaps, storage, loader."""
 
 import json
+from dataclasses import replace
 import subprocess
 import sys
 
@@ -289,6 +290,17 @@ def test_label_episode_reports_dropped_actions(recordings):
     assert a.observation.mask[int(a.pick[1]), int(a.pick[0])]
     assert a.after.mask[int(a.place[1]), int(a.place[0])]
     assert a.pick_snap_px <= SMALL.max_snap_px
+
+
+def test_short_moves_are_dropped_with_a_reason(recordings):
+    _, episodes = recordings
+    good = label_episode(episodes[0], SMALL).actions[0]
+    move = float(np.linalg.norm(good.place_raw - good.pick_raw))
+    assert len(label_episode(episodes[0], replace(SMALL, min_move_px=move - 0.5)).actions) == 1
+    labels = label_episode(episodes[0], replace(SMALL, min_move_px=move + 0.5))
+    assert not labels.actions and "short_move" in [d["kind"] for d in labels.dropped]
+    with pytest.raises(ValueError, match="min_move_px"):
+        DatasetConfig(min_move_px=-1.0)
 
 
 def test_build_store_and_load(recordings, tmp_path):

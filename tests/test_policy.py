@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from handfold.models import ModelConfig, PickPlace, build_model, load_checkpoint
-from handfold.policy import Policy, candidate_picks, naive_decide
+from handfold.policy import PickPlacePolicy, Policy, candidate_picks, make_policy, naive_decide
 
 
 def _random_model(seed, skips=False):
@@ -33,7 +33,7 @@ def test_batched_policy_matches_naive_evaluation(seed, skips):
     depth, mask = _cloth(seed)
     naive = naive_decide(model, depth, mask)
     for batch_size, channels_last in ((7, False), (1024, True)):
-        fast = Policy(model, batch_size=batch_size, channels_last=channels_last).decide(depth, mask)
+        fast = Policy(model, batch_size=batch_size, channels_last=channels_last, search="exhaustive").decide(depth, mask)
         assert np.array_equal(fast.pick, naive.pick) and np.array_equal(fast.place, naive.place)
         np.testing.assert_allclose(fast.pick_scores, naive.pick_scores, rtol=1e-5, atol=1e-6)
         np.testing.assert_allclose(fast.place_map, naive.place_map, rtol=1e-5, atol=1e-6)
@@ -42,11 +42,60 @@ def test_batched_policy_matches_naive_evaluation(seed, skips):
 def test_decision_covers_every_mask_pixel():
     model = _random_model(3)
     depth, mask = _cloth(3)
-    d = Policy(model).decide(depth, mask)
+    d = Policy(model, search="exhaustive").decide(depth, mask)
     assert np.array_equal(np.isfinite(d.pick_scores), mask)
     assert mask[d.pick[1], d.pick[0]]
     assert d.score == pytest.approx(float(np.nanmax(d.pick_scores)))
     assert d.place_map.shape == (64, 64) and d.place_map.max() == pytest.approx(d.score)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 4])
+def test_coarse_to_fine_returns_an_exactly_scored_local_maximum(seed):
+    model = _random_model(seed)
+    rng = np.random.default_rng(seed)
+    mask = np.zeros((64, 64), bool)
+    mask[14:44, 18:50] = True
+    depth = (rng.random((64, 64)) * 0.4 * mask).astype(np.float32)
+    exact = Policy(model, search="exhaustive").decide(depth, mask)
+    fast = Policy(model, batch_size=16, refine_top=4).decide(depth, mask)
+    x, y = fast.pick
+    scored = np.isfinite(fast.pick_scores)
+    assert mask[y, x] and scored.sum() < 0.5 * mask.sum()  # far fewer evaluations than exhaustive
+    np.testing.assert_allclose(fast.pick_scores[scored], exact.pick_scores[scored], rtol=1e-5, atol=1e-6)
+    window = exact.pick_scores[y - 1:y + 2, x - 1:x + 2]
+    assert fast.score >= np.nanmax(window) - 1e-6  # no neighbour at full resolution scores higher
+    assert fast.score >= np.nanmax(exact.pick_scores[::2, ::2]) - 1e-6  # nor any pick of the coarse grid
+    reference = naive_decide(model, depth, np.eye(1, 64 * 64, y * 64 + x, dtype=bool).reshape(64, 64))
+    assert np.array_equal(fast.place, reference.place)
+    np.testing.assert_allclose(fast.place_map, reference.place_map, rtol=1e-5, atol=1e-6)
+    if np.array_equal(exact.pick, fast.pick):
+        assert np.array_equal(exact.place, fast.place)
+
+
+def test_coarse_to_fine_finds_the_peak_of_a_smooth_score():
+    """A network whose score is a smooth bump over the pick: the search must find the exact peak."""
+    model = build_model(ModelConfig(width=2, depth=1), seed=0).eval()
+
+    class Bump(torch.nn.Module):  # place logits = -(distance of the pick from (37, 22))^2 / 50
+        def __init__(self):
+            super().__init__()
+            self.unused = torch.nn.Parameter(torch.zeros(1))
+
+        def forward(self, x):
+            grid = torch.arange(64.0)
+            weight = x[:, 1].flatten(1)
+            cx = (weight * grid.repeat(64)).sum(1) / weight.sum(1)
+            cy = (weight * grid.repeat_interleave(64)).sum(1) / weight.sum(1)
+            out = torch.full((x.shape[0], 1, 64, 64), -1e3)
+            out[:, 0, 10, 10] = -((cx - 37) ** 2 + (cy - 22) ** 2) / 50
+            return out
+
+    model.body = Bump()
+    mask = np.zeros((64, 64), bool)
+    mask[10:50, 12:52] = True
+    d = Policy(model, refine_top=1).decide(mask.astype(np.float32), mask)
+    assert tuple(d.pick) == (37, 22) and tuple(d.place) == (10, 10)
+    assert np.isfinite(d.pick_scores).sum() < 0.4 * mask.sum()
 
 
 def test_stride_subsamples_candidates():
@@ -88,3 +137,43 @@ def test_shipped_checkpoint_loads_and_picks_on_the_cloth(world_factory):
     action = Policy(model).act(world.render(noise=False), world.camera)
     assert action.observation.mask[action.decision.pick[1], action.decision.pick[0]]
     assert 0.0 <= action.decision.score <= 1.0 and data["config"]["architecture"] == "picktoplace"
+
+
+def test_pickplace_policy_moves_an_off_cloth_pick_to_the_nearest_mask_pixel():
+    model = build_model(ModelConfig(architecture="pickplace", width=4, depth=2), seed=0).eval()
+    mask = np.zeros((64, 64), bool)
+    mask[20:30, 30:40] = True
+    depth = mask.astype(np.float32) * 0.3
+
+    class Fixed(torch.nn.Module):  # a pick map peaking at (x, y) = (5, 5), off the cloth; place at (50, 40)
+        def __init__(self):
+            super().__init__()
+            self.unused = torch.nn.Parameter(torch.zeros(1))
+
+        def forward(self, x):
+            out = torch.zeros(x.shape[0], 2, 64, 64)
+            out[:, 0, 5, 5] = 10.0
+            out[:, 1, 40, 50] = 10.0
+            return out
+
+    model.body = Fixed()
+    policy = make_policy(model)
+    assert isinstance(policy, PickPlacePolicy)
+    d = policy.decide(depth, mask)
+    assert mask[d.pick[1], d.pick[0]] and tuple(d.pick) == (30, 20)  # the nearest cloth pixel to (5, 5)
+    assert tuple(d.place) == (50, 40)
+    with pytest.raises(ValueError, match="empty"):
+        policy.decide(depth, np.zeros_like(mask))
+    with pytest.raises(TypeError):
+        PickPlacePolicy(_random_model(0))
+
+
+def test_mask_edge_is_the_outline():
+    from handfold.policy import mask_edge
+
+    mask = np.zeros((64, 64), bool)
+    mask[10:20, 30:40] = True
+    mask[0:3, 0:3] = True  # touching the image border: its border pixels are outline too
+    edge = mask_edge(mask)
+    assert edge[10, 30:40].all() and edge[19, 30:40].all() and edge[10:20, 30].all() and edge[10:20, 39].all()
+    assert not edge[11:19, 31:39].any() and edge.sum() == 36 + 8

@@ -62,8 +62,22 @@ def test_resume_refuses_another_runs_checkpoint(tiny_dataset, tmp_path):
 
 def test_train_config_round_trips():
     assert TrainConfig.from_dict(json.loads(json.dumps(TINY.to_dict()))) == TINY
-    with pytest.raises(ValueError, match="picktoplace"):
+    with pytest.raises(ValueError, match="without negatives"):
         TrainConfig(model=ModelConfig(architecture="pickplace"))
+    assert TrainConfig.for_model(ModelConfig(architecture="pickplace")).negative_ratio == 0.0
+    assert TrainConfig.for_model(ModelConfig()).negative_ratio == 0.5
+
+
+def test_pickplace_baseline_trains_with_the_same_loop(tiny_dataset, tmp_path):
+    config = TrainConfig.for_model(ModelConfig(architecture="pickplace", width=4, depth=2), steps=20,
+                                   validate_every=10, validation_samples=2, validation_stride=4, log_every=2,
+                                   lr=1e-3, seed=3)
+    summary = train(tiny_dataset, tmp_path / "pp.pt", config, device="cpu", progress=False)
+    losses = [r["loss"] for r in _log(run_paths(tmp_path / "pp.pt")["log"]) if "loss" in r]
+    assert summary["steps"] == 20 and losses[-1] < losses[0]
+    model, _ = load_checkpoint(tmp_path / "pp.pt", architecture="pickplace")
+    with pytest.raises(CheckpointError, match="not 'picktoplace'"):
+        load_checkpoint(tmp_path / "pp.pt", architecture="picktoplace")
 
 
 def test_cli_train_runs_and_reports_bad_input(tiny_dataset, tmp_path, capsys):
@@ -71,7 +85,9 @@ def test_cli_train_runs_and_reports_bad_input(tiny_dataset, tmp_path, capsys):
 
     assert main(["train", "--data", str(tmp_path / "missing"), "--steps", "2", "--out", str(tmp_path / "x.pt")]) == 2
     assert "does not exist" in capsys.readouterr().err
-    assert main(["train", "--model", "pickplace", "--data", str(tiny_dataset.path), "--out", str(tmp_path / "x.pt")]) == 2
+    assert main(["train", "--model", "pickplace", "--negatives", "0.5", "--data", str(tiny_dataset.path),
+                 "--out", str(tmp_path / "x.pt")]) == 2
+    assert "without negatives" in capsys.readouterr().err
     args = ["train", "--data", str(tiny_dataset.path), "--steps", "3", "--width", "4", "--depth", "2",
             "--validate-every", "3", "--validation-samples", "1", "--device", "cpu", "--out", str(tmp_path / "p.pt")]
     assert main(args) == 0

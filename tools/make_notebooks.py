@@ -599,19 +599,29 @@ plus a second channel, a Gaussian at the pick; its output is a 64x64 map of plac
 time the policy tries **every** pick on the cloth and keeps the one whose place map is most confident.
 This notebook:
 
-1. builds the network (a fully-convolutional U-Net; the paper's code removed its skip connections,
-   `skips=False`, which we keep as the default and make an option);
-2. trains it: Adam lr 1e-4 (the paper's; the short CPU runs here use 1e-3), batch 16, BCE with
+1. builds the network: a fully-convolutional U-Net. The paper's code removed the skip connections
+   (`skips=False`, kept as an option); on our data the U-Net *with* skips learned better at the same
+   budget (validation error 1,209 vs 1,714 px^2 after 4,000 steps, width 8), so it is our default;
+2. trains it: Adam (the paper's lr 1e-4; the short CPU runs here use 1e-3), batch 16, BCE with
    logits against a Gaussian at the place, half of each batch a **negative** (a random pick with an
    all-zero target, so the network learns that most picks lead nowhere);
 3. plots the training loss and the validation error (the squared pixel error of the full
    pick-and-place choice, on validation episodes);
-4. shows place heatmaps for chosen picks and the pick map over the whole cloth.
+4. shows place heatmaps for a good and a bad pick, the pick map over the whole cloth, and predicted
+   vs demonstrated actions on validation observations.
+
+Why condition the place on the pick? Because the right place depends on it: from a flat square any
+of the four corners is a good pick, but each has exactly one good place, the opposite corner. A
+network that predicts pick and place separately (the Pick+Place baseline, notebook 04) sees four
+good places and may pair a corner with the wrong one; PickToPlace's place map for a corner has one
+peak.
 
 What we do differently from the paper's code: the pick channel uses the same `HEATMAP_SIGMA` in
-training and at test time (it used 3 and 2); every mask pixel is scored at test time (it scored
-every 2nd; validation here does that, as the paper); checkpoints carry their config and load with
-`torch.load(weights_only=True)`; training resumes exactly after an interruption.
+training and at test time (it used 3 and 2); every mask pixel is a candidate at test time (it scored
+every 2nd) and a coarse-to-fine search finds the best one at a third of the cost; validation scores
+every 2nd, as the paper; the dataset leaves out the demonstrator's touch-ups that move the cloth
+less than 1.9 cm (notebook 02: with them, the policy learned to nudge); checkpoints carry their
+config and load with `torch.load(weights_only=True)`; training resumes exactly after an interruption.
 """),
     ("parameters", """
 output_dir = "../outputs"
@@ -620,9 +630,10 @@ episodes = "../data/episodes/*.json"
 max_episodes = None       # when building here: only the first N episodes
 validation = 5            # when building here: episodes kept for validation
 augment_factor = 20       # when building here: samples per action
-steps = 3000              # training steps of this notebook's run (the paper: 500k on a GPU)
-width = 4                 # channels of the first U-Net level (4: ~28k parameters, as the shipped checkpoint)
+steps = 1500              # training steps of this notebook's run (the shipped checkpoint: see data/checkpoints)
+width = 8                 # channels of the first U-Net level (8, skips: as the shipped checkpoint)
 depth = 3
+skips = True              # the textbook U-Net; False is the paper's network
 lr = 1e-3
 validate_every = 500
 validation_samples = 8    # validation observations scored at each validation (0: all)
@@ -638,7 +649,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import torch
 
-from handfold.dataset import AugmentConfig, DatasetConfig, build_dataset, load_dataset
+from handfold.dataset import AugmentConfig, DatasetConfig, build_dataset, gaussian_heatmap, load_dataset
 from handfold.io import write_json_atomic
 from handfold.models import ModelConfig, PickToPlace, count_parameters, load_checkpoint
 from handfold.policy import Policy
@@ -661,7 +672,7 @@ Two input channels (observation, pick Gaussian), one output channel (place logit
 size in and out. The model carries its `ModelConfig`, so a checkpoint rebuilds itself.
 """),
     ("code", """
-model_config = ModelConfig(architecture="picktoplace", width=width, depth=depth, skips=False)
+model_config = ModelConfig(architecture="picktoplace", width=width, depth=depth, skips=skips)
 net = PickToPlace(model_config)
 x = torch.zeros(1, 1, 64, 64)
 print(model_config.to_dict())
@@ -691,8 +702,11 @@ plt.tight_layout(); plt.show()
 ## 3. Place maps for chosen picks, and the pick map
 
 For a validation observation: the place probabilities for the demonstrated pick and for two other
-picks, then the score of every pick on the cloth (its place map's maximum) and the policy's choice.
-The shipped checkpoint (trained longer, `data/checkpoints/picktoplace.pt`) is used when present.
+For a validation observation: the place probabilities for the demonstrated pick and for a pick far
+from it (a good pick's map has a confident peak; a bad pick's map stays dark, which is what the
+negatives taught), then the score of every pick on the cloth (its place map's maximum) and the
+policy's choice. The shipped checkpoint (trained longer, `data/checkpoints/picktoplace.pt`) is used
+when present.
 """),
     ("code", """
 shown = Path(shipped_checkpoint)
@@ -703,31 +717,665 @@ val = data["validation"]
 i = len(val["pick"]) // 2
 obs, mask = val["observation"][i].astype(np.float32), val["mask"][i]
 ys, xs = np.nonzero(mask)
-picks = [val["pick"][i], np.array([xs[0], ys[0]]), np.array([xs[-1], ys[-1]])]
-fig, ax = plt.subplots(1, 5, figsize=(17, 3.4))
-for a, p in zip(ax[:3], picks):
+far = int(np.argmax((xs - val["pick"][i][0]) ** 2 + (ys - val["pick"][i][1]) ** 2))
+picks = {"demonstrated pick": val["pick"][i], "a far pick": np.array([xs[far], ys[far]])}
+decision = policy.decide(obs, mask, search="exhaustive")  # every pick scored, for the pick map
+fig, ax = plt.subplots(1, 4, figsize=(14, 3.6))
+for a, (name, p) in zip(ax[:2], picks.items()):
     with torch.inference_mode():
-        from handfold.dataset import gaussian_heatmap
         logits = model(torch.from_numpy(obs)[None, None], torch.from_numpy(gaussian_heatmap(p))[None, None])
-    a.imshow(obs, cmap="gray"); a.imshow(torch.sigmoid(logits)[0, 0].numpy(), alpha=0.6, cmap="magma")
-    a.plot(*p, "c^"); a.set_title(f"pick {tuple(int(v) for v in p)}")
-decision = policy.decide(obs, mask)
-ax[3].imshow(decision.pick_scores, cmap="viridis"); ax[3].plot(*decision.pick, "r^"); ax[3].set_title("pick scores")
-ax[4].imshow(obs, cmap="gray"); ax[4].plot(*decision.pick, "c^", label="policy pick")
-ax[4].plot(*decision.place, "co", label="policy place")
-ax[4].plot(*val["pick"][i], "y^", label="demo pick"); ax[4].plot(*val["place"][i], "yo", label="demo place")
-ax[4].legend(fontsize=6); ax[4].set_title(f"score {decision.score:.2f}")
+    probability = torch.sigmoid(logits)[0, 0].numpy()
+    a.imshow(obs, cmap="gray"); a.imshow(probability, alpha=0.6, cmap="magma")
+    a.plot(*p, "c^"); a.set_title(f"{name}: peak {probability.max():.2f}")
+ax[2].imshow(decision.pick_scores, cmap="viridis"); ax[2].plot(*decision.pick, "r^")
+ax[2].set_title("pick map (each pick's place peak)")
+ax[3].imshow(obs, cmap="gray"); ax[3].annotate("", decision.place, decision.pick, arrowprops=dict(color="c", arrowstyle="->"))
+ax[3].annotate("", val["place"][i], val["pick"][i], arrowprops=dict(color="y", arrowstyle="->"))
+ax[3].set_title(f"policy (cyan) vs demonstration (yellow)")
 for a in ax: a.axis("off")
 plt.tight_layout(); plt.show()
-print("policy pick", decision.pick, "place", decision.place, "| demonstrated", val["pick"][i], val["place"][i])
+print("policy pick", decision.pick, "place", decision.place, "score", round(decision.score, 3),
+      "| demonstrated", val["pick"][i], val["place"][i])
+"""),
+    ("md", """
+Predicted (cyan) against demonstrated (yellow) actions on validation observations, from episodes
+the network never saw. Expect agreement on folds (a corner to the opposite corner); for smoothing,
+several picks are equally good, so a different pick is not necessarily a worse one.
+"""),
+    ("code", """
+shown_samples = np.linspace(0, len(val["pick"]) - 1, 8).round().astype(int)
+fig, ax = plt.subplots(1, len(shown_samples), figsize=(2.2 * len(shown_samples), 2.4))
+errors = []
+for a, k in zip(np.atleast_1d(ax), shown_samples):
+    d = policy.decide(val["observation"][k].astype(np.float32), val["mask"][k])
+    errors.append(float(np.sum((d.pick - val["pick"][k]) ** 2) + np.sum((d.place - val["place"][k]) ** 2)))
+    a.imshow(val["observation"][k].astype(np.float32), cmap="gray")
+    a.annotate("", val["place"][k], val["pick"][k], arrowprops=dict(color="y", arrowstyle="->"))
+    a.annotate("", d.place, d.pick, arrowprops=dict(color="c", arrowstyle="->"))
+    a.set_title(f"#{k}", fontsize=8); a.axis("off")
+plt.tight_layout(); plt.show()
+print("squared pixel error of these choices:", [round(e) for e in errors])
 """),
     ("code", """
 result = {"checkpoint": str(checkpoint), "steps": summary["steps"], "final_loss": summary["final_loss"],
           "best_val_error": summary["best_val_error"], "model": model_config.to_dict(),
           "shown_checkpoint": str(shown if shown.is_file() else checkpoint),
-          "example": {"pick": decision.pick.tolist(), "place": decision.place.tolist(), "score": decision.score}}
+          "example": {"pick": decision.pick.tolist(), "place": decision.place.tolist(), "score": decision.score},
+          "validation_examples_squared_error": errors}
 write_json_atomic(out / "03_pick_conditioned_training.json", result, indent=2)
 print("wrote", out / "03_pick_conditioned_training.json")
+"""),
+]
+
+BASELINE_COMPARISON = [
+    ("md", """
+# 04 · The baseline comparison: the paper's evaluation, closed-loop
+
+Notebook 03 trained **PickToPlace**: the place is predicted *given* a pick, and the policy tries
+every pick on the cloth. The paper compares it with **Pick+Place**, the same network body with two
+output maps (pick, place) read off the observation alone, trained on the same data with the same
+budget; a pick predicted off the cloth is moved to the nearest cloth pixel. Its place does not know
+which pick was chosen. This notebook runs the paper's evaluation protocol in the cloth world and
+reproduces its Tables I and II:
+
+1. the protocol: tasks, initial configurations, metrics, seeds;
+2. the runs: every method, every configuration, in parallel processes;
+3. Table I (from crumpled) and Table II (from smooth), the paper's numbers beside ours, with a 95%
+   interval on each success rate (15 episodes are few);
+4. the metrics over a successful and a failed episode (the paper's metric plot);
+5. a gallery of initial and best states per method;
+6. the baseline's typical failure, a pick and a place that do not correspond, next to PickToPlace's
+   choice on the same observation;
+7. what the comparison shows about conditioning the place on the pick.
+
+Methods: **Human** (the scripted demonstrator, the world's stand-in for the paper's person; it is
+privileged: it reads the particles), **PickToPlace**, **Pick+Place**, and **Random** (a random pick
+on the cloth, a random place in the workspace), a floor the paper left out.
+"""),
+    ("parameters", """
+output_dir = "../outputs"
+methods = ["human", "picktoplace", "pickplace", "random"]
+tasks = ["full", "smooth"]
+configurations = [0, 1, 2]  # the full task's initial configurations (the paper: three)
+runs = 5                    # runs per configuration (the paper: 5); more narrows the intervals
+steps = 15                  # actions per episode (the paper: 15)
+workers = 2                 # episodes run in parallel processes
+seed = 0
+checkpoints = {"picktoplace": "../data/checkpoints/picktoplace.pt", "pickplace": "../data/checkpoints/pickplace.pt"}
+"""),
+    ("code", """
+import time
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+from IPython.display import Markdown, display
+
+from handfold.evaluation import (METHOD_LABELS, PAPER_RESULTS, SMOOTH_SEED, TASK_LABELS, evaluate_protocol,
+                                 format_table, initial_state, load_policy, protocol_document, resolve_checkpoint,
+                                 table_rows)
+from handfold.evaluation import figures
+from handfold.io import write_json_atomic
+from handfold.models import CheckpointError
+from handfold.world import ClothWorld
+
+out = Path(output_dir)
+out.mkdir(parents=True, exist_ok=True)
+available = {}
+for method in methods:
+    try:
+        available[method] = resolve_checkpoint(method, checkpoints.get(method))
+    except CheckpointError as err:  # a learned method whose checkpoint is not there is left out, loudly
+        print(f"leaving out {METHOD_LABELS[method]}: {err}")
+methods = [m for m in methods if m in available]
+checkpoints_used = {m: p for m, p in available.items() if p is not None}
+print("methods:", [METHOD_LABELS[m] for m in methods], "| checkpoints:", checkpoints_used)
+"""),
+    ("md", """
+## 1. The protocol
+
+**Tasks** (the paper's "Tasks"). *Full*: start from one of three fixed crumpled configurations;
+before each run a person re-creates it approximately, which here is a small random shift and turn
+of the same crumpled cloth (`handfold.world.evaluation_configuration`); 5 runs each, 15 steps.
+*Smooth initial*: start from a flat cloth (5 runs), to see folding on its own.
+
+**An episode**: measure the start; then 15 times observe (the camera frame through the same
+observation function as the dataset: workspace crop, IR mask, height above the table, 64x64),
+decide, pick and place, let the cloth settle, measure. Human stops once it has folded twice.
+
+**Metrics** (the paper's "Metrics"), per step on the top-down cloth mask: *coverage* (mask area
+over the flat cloth's) and *IoU* with the goal triangle after the best translation and rotation.
+Per episode: *IoU* = the best over the steps, *ISC* = the best coverage, and *success*: the paper
+judged "the triangle reached by folding the smoothed square twice, at most one minor defect" by
+eye; here the stand-in `handfold.world.is_success` at the best-IoU step (IoU >= 0.80, coverage
+<= 0.35, and each pair of opposite corners together, since a crumpled heap can have a triangle's
+outline).
+
+**Seeds**: an episode's seed depends on (seed, task, configuration, run), not on the method, so all
+methods start from the same cloth seen through the same camera noise; the same parameters give the
+same JSON, in one process or many.
+
+The three crumpled configurations (run 0) and a smooth start, as the camera sees them:
+"""),
+    ("code", """
+world = ClothWorld(seed=seed)
+starts = [("full", c) for c in configurations] + [("smooth", 0)]
+fig, ax = plt.subplots(1, len(starts), figsize=(3 * len(starts), 3))
+for a, (task, c) in zip(np.atleast_1d(ax), starts):
+    world.set_state(initial_state(world, task, c, 0))
+    m = world.measure()
+    a.imshow(world.camera.crop(world.render(noise=False).rgb))
+    a.set_title(f"{task} {c + 1}: coverage {m.coverage:.2f}, IoU {m.iou:.2f}", fontsize=9)
+    a.axis("off")
+plt.tight_layout(); plt.show()
+"""),
+    ("md", """
+## 2. The runs
+
+Every method on every task, all episodes in one pool of `workers` processes (the longest, Human's,
+first). From the shell, one method and task at a time:
+`handfold evaluate --method picktoplace --task full --runs 5 --json OUT`.
+"""),
+    ("code", """
+started = time.perf_counter()
+results = evaluate_protocol(methods, tasks, runs=runs, configurations=configurations, steps=steps, seed=seed,
+                            checkpoints=checkpoints_used, workers=workers, keep_images=True)
+wall = time.perf_counter() - started
+episodes = sum(len(e.records) for by_method in results.values() for e in by_method.values())
+print(f"{episodes} episodes in {wall:.0f} s with {workers} workers")
+for task, by_method in results.items():
+    for method, e in by_method.items():
+        low, high = e.success_interval
+        print(f"{task:6s} {METHOD_LABELS[method]:12s} success {e.successes}/{len(e.records)} "
+              f"[{low:.2f}, {high:.2f}]  IoU {e.iou_mean:.3f}  ISC {e.isc_mean:.3f}")
+"""),
+    ("md", """
+## 3. Table I: from crumpled
+
+Per configuration and the mean, as the paper's Table I: successes out of the runs (the mean row:
+the mean count per configuration, as the paper prints it), our success rate with its 95% Wilson
+interval, the mean best IoU and the mean ISC; the paper's numbers beside. The paper had no Random.
+"""),
+    ("code", """
+if "full" in results:
+    display(Markdown(format_table(table_rows(results["full"], "full"))))
+"""),
+    ("md", """
+## 4. Table II: from smooth
+
+The paper reports success and IoU only here (a smooth start has coverage ~1 already).
+"""),
+    ("code", """
+if "smooth" in results:
+    display(Markdown(format_table(table_rows(results["smooth"], "smooth"), isc=False)))
+"""),
+    ("md", """
+## 5. Metrics over an episode
+
+The paper's metric plot: a successful and a failed episode of PickToPlace from the same initial
+configuration (where there is one with both; if PickToPlace never succeeded, the success shown is
+Human's), the step of best IoU marked. Coverage rises while
+the cloth is smoothed (the ISC is its best so far), then drops as the folds stack the layers,
+while the IoU with the goal triangle climbs. The paper's failure folded before the cloth was smooth:
+look for a coverage that never reached ~0.95 before it dropped.
+"""),
+    ("code", """
+shown_method = "picktoplace" if "picktoplace" in methods else methods[0]
+task = "full" if "full" in results else tasks[0]
+human = results[task]["human"].records if "human" in results[task] else []
+success, failure = figures.success_and_failure(results[task][shown_method].records, fallback=human)
+print("success:", None if success is None else (success.configuration, success.run),
+      "| failure:", None if failure is None else (failure.configuration, failure.run))
+if success is not None or failure is not None:
+    figures.plot_episode_metrics([success, failure]); plt.show()
+"""),
+    ("md", """
+## 6. Gallery: start and best state per method
+
+For each method and task, its best episode: the start and the step of best IoU.
+"""),
+    ("code", """
+figures.plot_gallery(results); plt.show()
+"""),
+    ("md", """
+## 7. The baseline's typical failure
+
+On a smooth cloth every corner is a good pick and a good place, but **given** a pick only the
+opposite corner is a good place. Pick+Place reads the pick off one map and the place off another,
+so it can pick one corner and place on a neighbouring one; PickToPlace asks, for every pick, where
+that pick should go. On each smooth start we let both choose a first action and score it by how well
+the cloth matches the ideal first fold (the big triangle) after it, then show the observation
+where the two differ most: the baseline's pick map and place map (top), PickToPlace's score of each
+pick it tried (its search scores a coarse grid, then refines around the best) and the place map of
+its chosen pick (bottom).
+"""),
+    ("code", """
+fold_summary = None
+if {"picktoplace", "pickplace"} <= set(checkpoints_used):
+    policies = {m: load_policy(m, checkpoints_used[m]) for m in ("pickplace", "picktoplace")}
+    smooth_states = [initial_state(world, "smooth", 0, r) for r in range(max(runs, 3))]
+    examples = figures.first_fold_examples(world, smooth_states, policies)
+    gaps = [ex["picktoplace"]["fold_iou"] - ex["pickplace"]["fold_iou"] for ex in examples]
+    ex = examples[int(np.argmax(gaps))]
+    figures.plot_correspondence(ex["observation"], ex["pickplace"]["action"].decision,
+                                ex["picktoplace"]["action"].decision, ex["pickplace"]["fold_iou"],
+                                ex["picktoplace"]["fold_iou"]); plt.show()
+    fold_summary = {m: [float(e[m]["fold_iou"]) for e in examples] for m in policies}
+    for m, values in fold_summary.items():
+        print(f"{METHOD_LABELS[m]:12s} first-fold IoU on {len(values)} smooth starts: mean {np.mean(values):.3f} "
+              f"(corner on the opposite corner ~0.95; on a neighbouring corner ~0.73; untouched ~0.51)")
+else:
+    print("needs both learned methods; left out")
+"""),
+    ("md", """
+## 8. What the comparison shows
+
+Read the tables with their intervals: with 15 episodes a success rate of 13/15 has a 95% interval
+of about [0.62, 0.96], and 2/15 about [0.04, 0.38]; two methods differ only where their intervals
+barely overlap. The cell below states what this run found. Three things to look for:
+
+- **Conditioning the place on the pick** is what the baseline lacks. Both networks see the same
+  observation and were trained on the same actions for the same number of steps; the baseline's
+  maps may each be right (a plausible pick, a plausible place) and the pair still wrong, which the
+  first-fold comparison above measures on smooth cloths directly.
+- **Smoothing versus folding**: the ISC column says how well each method smoothed; Table II
+  isolates folding from a smooth start. A method that smooths well but fails Table II fails at
+  correspondence, not at perception.
+- **IoU alone flatters a heap**: Random reaches a sizeable IoU by crumpling the cloth into a compact
+  blob whose outline matches the small triangle; success needs the corners folded together, which
+  is why success, not IoU, is the headline.
+
+To see which ingredient matters, `handfold.evaluation.ablations` trains and evaluates variants one
+parameter away: no negatives, no augmentation, ground-truth instead of tracked actions, and 5 / 10
+demonstrations (`python -m handfold.evaluation.ablations --help`); they take a training run each,
+so they are not run here.
+"""),
+    ("code", """
+def verdict(task):
+    by_method = results.get(task, {})
+    if not {"picktoplace", "pickplace"} <= set(by_method):
+        return f"{task}: needs both learned methods"
+    ours, base = by_method["picktoplace"], by_method["pickplace"]
+    (lo_o, hi_o), (lo_b, hi_b) = ours.success_interval, base.success_interval
+    relation = ("above, with intervals that do not overlap" if lo_o > hi_b else
+                "below, with intervals that do not overlap" if hi_o < lo_b else
+                "not separable from it at this number of episodes (the intervals overlap)")
+    return (f"{TASK_LABELS[task]}: PickToPlace {ours.successes}/{len(ours.records)} [{lo_o:.2f}, {hi_o:.2f}] vs "
+            f"Pick+Place {base.successes}/{len(base.records)} [{lo_b:.2f}, {hi_b:.2f}]: {relation}; "
+            f"IoU {ours.iou_mean:.3f} vs {base.iou_mean:.3f}")
+
+for task in results:
+    print(verdict(task))
+"""),
+    ("code", """
+summary = protocol_document(results, {
+    "parameters": {"methods": methods, "tasks": tasks, "configurations": configurations, "runs": runs,
+                   "steps": steps, "workers": workers, "seed": seed, "checkpoints": checkpoints_used},
+    "wall_s": wall, "paper": PAPER_RESULTS, "first_fold_iou": fold_summary,
+    "verdicts": {task: verdict(task) for task in results}})
+write_json_atomic(out / "04_baseline_comparison.json", summary)
+print("wrote", out / "04_baseline_comparison.json")
+"""),
+]
+
+ROBOT_DEPLOYMENT = [
+    ("md", """
+# 05 · Robot deployment
+
+The last step of the paper ("Robot Execution"): the policy chooses a pick and a place *pixel*; a robot
+arm has to turn them into a safe motion. The paper maps pixels to the robot's table plane "via a simple
+linear transform", then runs one primitive: move above the pick, turn the wrist so the fingers close
+across the action vector, move down until contact, grasp, lift, move in a straight line to above the
+place, descend a little, release. The finger opening follows a heuristic: **wide (3 cm)** when the pick
+is near the cloth's edge or the place lands on the cloth (folding takes every layer), **narrow (7 mm)**
+otherwise (smoothing pinches the top layer only).
+
+We have no arm, so `handfold.robot` ships a **simulated arm** that executes plans in the cloth world,
+behind the same small `Robot` protocol a real arm's driver would implement. This notebook:
+
+1. calibrates the camera to the robot: recovers the known pixel -> robot map from noisy clicks;
+2. plans the primitive for the policy's first action, checks it against the workspace box and speed
+   limits (a dry run), and shows it in 3D over the cloth;
+3. shows a narrow and a wide grasp at the same spot of a folded cloth taking one and both layers;
+4. runs the shipped PickToPlace policy on the simulated arm from a crumpled cloth, closed loop.
+"""),
+    ("parameters", """
+seed = 0                   # the crumpled cloth, the click noise and the camera noise
+steps = 15                 # the paper's episode length
+calibration_grid = 5       # touch points per side of the table (grid x grid correspondences)
+click_noise_px = 1.0       # standard deviation of a person's clicks, camera pixels
+checkpoint = "../data/checkpoints/picktoplace.pt"
+compare_world = True       # also run the policy with the world's own (ideal) pick-and-place
+output_dir = "../outputs"
+"""),
+    ("code", """
+import math
+import time
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from handfold.io import write_json_atomic
+from handfold.robot import (Calibration, SimulatedArm, SimulatedCamera, UnsafePlanError, calibration_targets,
+                            dry_run, exact_pixel_to_robot, execute_plan, fit_calibration, path_clearance,
+                            plan_pick_and_place, run_policy, simulate_clicks)
+from handfold.world import NARROW_GRASP, WIDE_GRASP, ClothWorld, crumpled, episode_success
+
+started = time.time()
+out = Path(output_dir)
+out.mkdir(parents=True, exist_ok=True)
+
+def crumpled_world(seed):
+    world = ClothWorld(seed=seed)
+    world.set_state(crumpled(world, seed))
+    return world
+
+world = crumpled_world(seed)
+arm, camera = SimulatedArm(world), SimulatedCamera(world)
+print("the table in the robot frame:", arm.pose)
+print("workspace box (robot frame, m):", arm.workspace.low, "->", arm.workspace.high)
+print(f"limits: {arm.workspace.max_speed} m/s, guarded descents {arm.workspace.max_contact_speed} m/s")
+"""),
+    ("md", """
+## 1. Calibration: pixels -> robot XY
+
+The arm touches the table at a grid of known robot positions; a person clicks the fingertip in the camera
+image each time. Here the clicks are the true projections plus Gaussian noise of `click_noise_px`. For an
+overhead camera the pixel -> table-plane map is affine, so `fit_calibration` fits
+robot_xy = A @ (u, v, 1) by least squares (the paper's linear regression), reports each point's residual
+in millimetres and refuses collinear or too few points. The touches also give the table's height in the
+robot frame. Because the simulated setup knows the true map, we can check the fit against it.
+"""),
+    ("code", """
+targets = calibration_targets(arm.pose, world.config.table, grid=calibration_grid)
+clicks = simulate_clicks(world.camera, arm.pose, targets, noise_px=click_noise_px, seed=seed)
+calibration = fit_calibration(clicks, targets)
+calibration_path = calibration.save(out / "05_calibration.json")
+assert np.array_equal(Calibration.load(calibration_path).matrix, calibration.matrix)
+
+exact = exact_pixel_to_robot(world.camera, arm.pose)
+s = np.linspace(-world.config.table.half, world.config.table.half, 41)
+table_uv = world.camera.table_to_pixel(np.stack([g.ravel() for g in np.meshgrid(s, s)], axis=1))
+truth = np.concatenate([table_uv, np.ones((len(table_uv), 1))], axis=1) @ exact.T
+map_error = 1000 * np.linalg.norm(calibration.pixel_to_robot(table_uv) - truth, axis=1)
+print(f"{len(clicks)} correspondences, {calibration.mm_per_pixel:.2f} mm per pixel, "
+      f"table at z = {calibration.table_z:+.3f} m")
+print("residuals (mm):", np.round(calibration.residuals_mm, 2))
+print(f"residual RMS {calibration.rms_mm:.2f} mm, max {calibration.max_mm:.2f} mm  (the click noise is "
+      f"{click_noise_px * calibration.mm_per_pixel:.2f} mm per axis)")
+print(f"fitted map vs the true one over the table: RMS {np.sqrt(np.mean(map_error ** 2)):.2f} mm, "
+      f"max {map_error.max():.2f} mm")
+print("saved", calibration_path)
+
+u0, v0, size = world.camera.workspace_crop()
+frame0 = camera.capture()
+fitted_uv = calibration.robot_to_pixel(targets)
+fig, ax = plt.subplots(1, 2, figsize=(11, 4.2))
+ax[0].imshow(world.camera.crop(frame0.rgb))
+ax[0].plot(clicks[:, 0] - u0, clicks[:, 1] - v0, "y+", ms=9, label="clicked")
+gain = 20
+ax[0].quiver(clicks[:, 0] - u0, clicks[:, 1] - v0, gain * (fitted_uv[:, 0] - clicks[:, 0]),
+             gain * (fitted_uv[:, 1] - clicks[:, 1]), color="cyan", angles="xy", scale_units="xy", scale=1,
+             width=0.004, label=f"residual x{gain}")
+ax[0].legend(fontsize=8, loc="lower right"); ax[0].axis("off")
+ax[0].set_title("calibration touches, as the camera sees them")
+ax[1].bar(range(len(clicks)), calibration.residuals_mm, color="tab:blue")
+ax[1].axhline(calibration.rms_mm, color="k", ls="--", lw=0.8, label=f"RMS {calibration.rms_mm:.2f} mm")
+ax[1].set_xlabel("correspondence"); ax[1].set_ylabel("residual (mm)"); ax[1].legend()
+plt.tight_layout(); plt.show()
+"""),
+    ("md", """
+The fit is exact only **on the table plane**. A point on top of the cloth is seen along a slanted ray,
+so its pixel maps to a table point nearer the image centre (parallax). The paper's linear map ignores
+this; the error is small next to a grasp's reach (~7 mm for a pinch):
+"""),
+    ("code", """
+for height in (0.008, 0.03):
+    for radius in (0.05, 0.15):
+        top = np.array([radius, 0.0, height])
+        uv = world.camera.project(top)[:2]
+        error = 1000 * np.linalg.norm(calibration.pixel_to_robot(uv) - arm.pose.table_to_robot(top[:2]))
+        print(f"cloth {height * 1000:4.0f} mm high, {radius * 100:4.0f} cm from below the camera: {error:4.1f} mm off")
+"""),
+    ("md", """
+## 2. The motion primitive, planned and checked
+
+The shipped PickToPlace policy chooses the first action on the crumpled cloth. Its pixels go through the
+calibration; the depth image gives the height the carry must clear; `plan_pick_and_place` writes the
+primitive as nine waypoints, each with its pose, finger opening, speed and reason, and checks every one
+against the workspace box and the speed limits. A dry run prints it and moves nothing.
+"""),
+    ("code", """
+from handfold.models import load_checkpoint
+from handfold.policy import Policy
+
+model, checkpoint_info = load_checkpoint(checkpoint, architecture="picktoplace")
+policy = Policy(model)
+print("policy:", checkpoint, "| trained steps:", checkpoint_info.get("step"))
+
+action = policy.act(frame0, world.camera)
+clearance = path_clearance(frame0, world.camera, action.pick_uv, action.place_uv)
+plan = plan_pick_and_place(calibration.pixel_to_robot(action.pick_uv), calibration.pixel_to_robot(action.place_uv),
+                           action.grasp_width, table_z=calibration.table_z, clearance=clearance,
+                           workspace=arm.workspace)
+print(f"pick pixel {np.round(action.pick_uv, 1)}, place pixel {np.round(action.place_uv, 1)}, "
+      f"highest cloth under the carry {clearance * 1000:.0f} mm")
+print(dry_run(plan, arm.workspace))
+"""),
+    ("md", """
+Safety refuses what it should: the same pick with a place 10 cm beyond the table's edge leaves the
+workspace box, and the plan is refused with the waypoint named:
+"""),
+    ("code", """
+off_table = arm.pose.table_to_robot(np.array([0.0, 0.30]))  # 10 cm beyond the table's far edge
+try:
+    plan_pick_and_place(plan.pick, off_table, plan.grasp_width, table_z=calibration.table_z, workspace=arm.workspace)
+except UnsafePlanError as err:
+    print("refused:", err)
+"""),
+    ("md", """
+The plan in 3D over the cloth (robot frame), executed by the simulated arm on a copy of the world: left
+the policy's first action, right a fold planned from a flat cloth's corner to the opposite one. Shown:
+the numbered waypoints as planned (the guarded descent aims 5 mm below the table and stops where the
+fingertips touch the cloth), the fingertip path the arm took (red while it held cloth), the fingers'
+closing direction at the grasp (gold, perpendicular to the action vector), and the cloth before (red)
+and after (grey).
+"""),
+    ("code", """
+def execute_on_copy(world_copy, plan):
+    copy_arm = SimulatedArm(world_copy, arm.pose)
+    before = copy_arm.pose.table_to_robot(world_copy.state.positions)
+    contact = execute_plan(plan, copy_arm, copy_arm.workspace)
+    return copy_arm, before, contact
+
+def draw_plan(ax, copy_arm, plan, before, contact, title):
+    after = copy_arm.pose.table_to_robot(copy_arm.world.state.positions)
+    for points, colour, alpha in ((before, "tab:red", 0.35), (after, "tab:gray", 0.6)):
+        ax.plot_trisurf(points[:, 0], points[:, 1], points[:, 2], triangles=world.faces, color=colour, alpha=alpha,
+                        linewidth=0)
+    wp = plan.positions
+    ax.plot(*wp.T, "o--", color="tab:blue", ms=4, lw=0.8, label="planned waypoints")
+    for i, p in enumerate(wp):
+        ax.text(*p, str(i), fontsize=8, color="tab:blue")
+    trace = copy_arm.trace_array()
+    held = trace[:, 4] > 0
+    ax.plot(*trace[~held, :3].T, ".", color="k", ms=1, label="fingertips, open")
+    ax.plot(*trace[held, :3].T, ".", color="red", ms=1.5, label="fingertips, holding cloth")
+    closing = 0.5 * plan.grasp_width * np.array([math.cos(plan.yaw), math.sin(plan.yaw), 0.0])
+    ax.plot(*np.stack([contact - closing, contact + closing]).T, "-", color="gold", lw=4, label="fingers at the grasp")
+    ax.set_xlabel("robot x (m)"); ax.set_ylabel("robot y (m)"); ax.set_zlabel("z (m)")
+    ax.view_init(30, -125); ax.set_box_aspect((1, 1, 0.4)); ax.set_title(title, fontsize=10)
+
+first_arm, first_before, first_contact = execute_on_copy(crumpled_world(seed), plan)
+print(f"policy's action: contact {1000 * (first_contact[2] - calibration.table_z):.1f} mm above the table, "
+      f"{first_arm.last_grasp.size} particles taken, {first_arm.elapsed:.1f} s of arm motion")
+flat = ClothWorld(seed=seed)
+corners = flat.state.positions[flat.topology.corners()[[0, 2]], :2]
+corner_uv = flat.camera.table_to_pixel(corners)
+fold_plan = plan_pick_and_place(calibration.pixel_to_robot(corner_uv[0]), calibration.pixel_to_robot(corner_uv[1]),
+                                WIDE_GRASP, table_z=calibration.table_z, clearance=flat.config.cloth.thickness,
+                                workspace=arm.workspace)
+fold_arm, fold_before, fold_contact = execute_on_copy(flat, fold_plan)
+print(f"fold: wrist yaw {math.degrees(fold_plan.yaw):+.0f} deg, {fold_arm.last_grasp.size} particles taken, "
+      f"IoU with the goal {flat.measure().iou:.2f} (a single ideal fold scores at most 0.50)")
+
+fig = plt.figure(figsize=(14, 6))
+ax = fig.add_subplot(1, 2, 1, projection="3d")
+draw_plan(ax, first_arm, plan, first_before, first_contact, "the policy's first action")
+ax.legend(fontsize=7, loc="upper left")
+draw_plan(fig.add_subplot(1, 2, 2, projection="3d"), fold_arm, fold_plan, fold_before, fold_contact,
+          "a corner-to-corner fold")
+plt.tight_layout(); plt.show()
+"""),
+    ("md", """
+## 3. Narrow and wide grasps on a folded cloth
+
+Fold a flat cloth in half, then grasp the double layer at the same spot with each width and pull 4 cm
+towards the fold. Closing, the simulated arm takes what its opening reaches: the 7 mm pinch only the
+particles of the top layer, the 3 cm grasp both layers.
+"""),
+    ("code", """
+folded = ClothWorld(seed=seed)
+folded.pick_and_place(np.array([-0.11, 0.0]), np.array([0.11, 0.0]), WIDE_GRASP)
+rest_x = folded.topology.rest_xy[:, 0]
+layers = {"top": rest_x < -0.005, "bottom": rest_x > 0.005}  # the folded half lies on the other one
+start = folded.state.copy()
+pick, place = arm.pose.table_to_robot(np.array([0.07, 0.0])), arm.pose.table_to_robot(np.array([0.03, 0.0]))
+grasps = {}
+for name, width in (("narrow", NARROW_GRASP), ("wide", WIDE_GRASP)):
+    w = ClothWorld(seed=seed)
+    w.set_state(start)
+    a = SimulatedArm(w, arm.pose)
+    execute_plan(plan_pick_and_place(pick, place, width, table_z=calibration.table_z, clearance=0.02,
+                                     workspace=a.workspace), a, a.workspace)
+    moved = np.linalg.norm(w.state.positions[:, :2] - start.positions[:, :2], axis=1)
+    grasps[name] = {"width_mm": width * 1000, "taken_top": int(layers["top"][a.last_grasp].sum()),
+                    "taken_bottom": int(layers["bottom"][a.last_grasp].sum()),
+                    "moved_top_mm": float(1000 * moved[layers["top"]].mean()),
+                    "moved_bottom_mm": float(1000 * moved[layers["bottom"]].mean()), "world": w}
+    g = grasps[name]
+    print(f"{name:6s} {g['width_mm']:4.0f} mm: took {g['taken_top']} top / {g['taken_bottom']} bottom particles; "
+          f"mean displacement top {g['moved_top_mm']:5.1f} mm, bottom {g['moved_bottom_mm']:5.1f} mm")
+
+fig, ax = plt.subplots(2, 3, figsize=(13, 6.5))
+panels = (("folded, before", folded), ("after a narrow pinch", grasps["narrow"]["world"]),
+          ("after a wide grasp", grasps["wide"]["world"]))
+for k, (title, w) in enumerate(panels):
+    positions = w.state.positions
+    ax[0, k].imshow(w.camera.crop(w.render(noise=False).rgb)); ax[0, k].set_title(title); ax[0, k].axis("off")
+    for name, colour in (("bottom", "tab:blue"), ("top", "tab:red")):
+        sel = layers[name]
+        ax[1, k].scatter(positions[sel, 0] * 100, positions[sel, 2] * 1000, s=3, c=colour, label=f"{name} layer")
+    ax[1, k].set_xlabel("table x (cm)"); ax[1, k].set_ylabel("height (mm)"); ax[1, k].set_ylim(0, 25)
+ax[1, 0].legend(fontsize=8)
+plt.suptitle("side view: which layer moved"); plt.tight_layout(); plt.show()
+"""),
+    ("md", """
+## 4. The policy on the simulated arm, closed loop
+
+`run_policy(policy, robot, camera, steps)` is the loop a user runs: capture a frame, let the policy
+choose, map the pixels through the calibration, plan, check, execute; an unsafe plan ends the episode
+instead of moving the arm. From the crumpled cloth, `steps` actions, measured with the paper's metrics
+(coverage, best-alignment IoU, success).
+"""),
+    ("code", """
+loop_started = time.time()
+episode = run_policy(policy, arm, camera, steps, calibration=calibration, workspace=arm.workspace,
+                     measure=camera.measure)
+loop_seconds = time.time() - loop_started
+summary = episode.summary()
+print(f"{'step':>4} {'pick (px)':>14} {'grasp':>6} {'clear':>6} {'contact':>8} {'coverage':>9} {'IoU':>6}")
+for k, step in enumerate(episode.steps, start=1):
+    print(f"{k:4d} {str(np.round(step.pick_uv).astype(int)):>14} {step.grasp_width * 1000:4.0f}mm "
+          f"{step.clearance * 1000:4.0f}mm {(step.contact[2] - calibration.table_z) * 1000:6.1f}mm "
+          f"{step.metrics.coverage:9.3f} {step.metrics.iou:6.3f}")
+print(f"\\nISC {summary['isc']:.3f}, best IoU {summary['iou']:.3f} (step {summary['best_step']}), "
+      f"success {summary['success']}; stopped early: {episode.stopped}")
+print(f"{loop_seconds:.0f} s of computing, {arm.elapsed:.0f} s of simulated arm motion")
+"""),
+    ("code", """
+n = len(episode.frames)
+cols = min(n, 8)
+rows = math.ceil(n / cols)
+fig, ax = plt.subplots(rows, cols, figsize=(2.1 * cols, 2.4 * rows), squeeze=False)
+history = episode.history
+for k in range(rows * cols):
+    a = ax[k // cols, k % cols]
+    a.axis("off")
+    if k >= n:
+        continue
+    a.imshow(world.camera.crop(episode.frames[k].rgb))
+    if k < len(episode.steps):  # the action taken from this frame
+        s = episode.steps[k]
+        colour = "cyan" if s.grasp_width < WIDE_GRASP else "yellow"
+        a.annotate("", xy=s.place_uv - (u0, v0), xytext=s.pick_uv - (u0, v0),
+                   arrowprops=dict(arrowstyle="->", color=colour, lw=1.5))
+    a.set_title(f"{k}: c {history[k].coverage:.2f}, IoU {history[k].iou:.2f}", fontsize=8)
+plt.suptitle("the episode: each frame with the action taken from it (yellow wide, cyan narrow)"); plt.show()
+
+fig, ax = plt.subplots(figsize=(6, 3))
+ax.plot([m.coverage for m in history], "o-", label="coverage")
+ax.plot([m.iou for m in history], "s-", label="IoU with goal")
+ax.axhline(0.80, color="gray", ls="--", lw=0.8, label="success IoU")
+ax.set_xlabel("step"); ax.set_ylim(0, 1.1); ax.legend(); plt.show()
+"""),
+    ("md", """
+How much does the robot's execution cost? The same policy, from the same crumpled cloth, with the
+world's own pick-and-place (exact table points from the depth image, an arc carry, a release just above
+the surface) instead of calibration, the straight-line primitive and a guarded descent. The policy is
+deterministic, so differences come from the execution (and from the camera noise it then sees); but a
+closed loop diverges after the first step that lands differently, so one pair of episodes says little.
+Over a few seeds neither execution was consistently better (notebook 04 evaluates the policy properly).
+"""),
+    ("code", """
+comparison = None
+if compare_world:
+    ideal = crumpled_world(seed)
+    ideal_history = [ideal.measure(ideal.render(noise=False))]
+    for _ in range(steps):
+        a = policy.act(ideal.render(), ideal.camera)
+        ideal.pick_and_place(a.pick_xy, a.place_xy, a.grasp_width)
+        ideal_history.append(ideal.measure())
+    best, success = episode_success(ideal_history)
+    comparison = {"isc": max(m.coverage for m in ideal_history), "iou": ideal_history[best].iou, "success": success,
+                  "history": [m.to_dict() for m in ideal_history]}
+    print(f"{'':22s} {'ISC':>6} {'IoU':>6} success")
+    print(f"{'simulated arm':22s} {summary['isc']:6.3f} {summary['iou']:6.3f} {summary['success']}")
+    print(f"{'world pick_and_place':22s} {comparison['isc']:6.3f} {comparison['iou']:6.3f} {comparison['success']}")
+"""),
+    ("md", """
+On a real arm, replace `SimulatedArm` by a small class with the three `Robot` methods around its driver
+(`help(handfold.robot.Robot)` says how) and `SimulatedCamera` by one whose `capture()` returns the
+RealSense's depth and IR; calibrate with real touches and clicks, and start with `dry_run`. From the
+shell: `handfold calibrate --out calibration.json` and
+`handfold plan --pick U V --place U V --calibration calibration.json --dry-run`.
+
+The result file `05_robot_deployment.json` holds: the calibration (residuals per point in mm, RMS, max,
+its error against the true map), the first plan, the narrow/wide grasp measurements, the episode
+(summary, every step's pixels, plan and metrics) and, if run, the world-execution comparison.
+"""),
+    ("code", """
+result = {
+    "parameters": {"seed": seed, "steps": steps, "calibration_grid": calibration_grid,
+                   "click_noise_px": click_noise_px, "checkpoint": checkpoint},
+    "calibration": {"file": str(calibration_path), "points": len(clicks),
+                    "residuals_mm": calibration.residuals_mm.tolist(),
+                    "rms_mm": calibration.rms_mm, "max_mm": calibration.max_mm,
+                    "map_error_rms_mm": float(np.sqrt(np.mean(map_error ** 2))),
+                    "map_error_max_mm": float(map_error.max()),
+                    "table_z": calibration.table_z},
+    "first_plan": plan.to_dict(),
+    "fold_demo": {"iou": flat.measure().iou, "particles_taken": int(fold_arm.last_grasp.size)},
+    "grasps": {k: {f: v for f, v in g.items() if f != "world"} for k, g in grasps.items()},
+    "episode": {**summary, "history": [m.to_dict() for m in episode.history],
+                "steps_detail": [s.to_dict() for s in episode.steps], "arm_motion_s": arm.elapsed,
+                "compute_s": loop_seconds},
+    "world_execution": comparison,
+    "seconds": time.time() - started,
+}
+write_json_atomic(out / "05_robot_deployment.json", result, indent=2)
+print("wrote", out / "05_robot_deployment.json", f"({result['seconds']:.0f} s in all)")
 """),
 ]
 
@@ -735,6 +1383,8 @@ if __name__ == "__main__":
     (ROOT / "notebooks").mkdir(exist_ok=True)
     for name, cells in (("00_the_cloth_world.ipynb", CLOTH_WORLD), ("01_hand_tracking.ipynb", HAND_TRACKING),
                         ("02_building_the_dataset.ipynb", BUILDING_THE_DATASET),
-                        ("03_pick_conditioned_training.ipynb", PICK_CONDITIONED_TRAINING)):
+                        ("03_pick_conditioned_training.ipynb", PICK_CONDITIONED_TRAINING),
+                        ("04_baseline_comparison.ipynb", BASELINE_COMPARISON),
+                        ("05_robot_deployment.ipynb", ROBOT_DEPLOYMENT)):
         nbformat.write(notebook(cells), ROOT / "notebooks" / name)
         print("wrote notebooks/" + name)

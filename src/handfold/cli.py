@@ -10,6 +10,14 @@
                                          tracked episodes -> 64x64 dataset (.npz + manifest.json)
     handfold train --model picktoplace --data DIR --steps N --out CKPT
                                          train the network; best checkpoint CKPT, resumable
+    handfold evaluate --method picktoplace --task full --runs 5 --json OUT
+                                         closed-loop episodes in the cloth world -> the paper's metrics
+    handfold ablate no_negatives [--steps N] [--out outputs/ablations]
+                                         retrain PickToPlace one parameter away, and evaluate it
+    handfold calibrate --out calibration.json
+                                         fit the pixel -> robot map from simulated clicks; residuals
+    handfold plan --pick U V --place U V --dry-run
+                                         the robot's pick-and-place plan for two camera pixels
 """
 
 from __future__ import annotations
@@ -132,8 +140,8 @@ def _build_dataset(args: argparse.Namespace) -> int:
     try:
         augment = replace(AugmentConfig(), **({} if args.augment is None else {"factor": args.augment}))
         config = replace(DatasetConfig(augment=augment), seed=args.seed,
-                         **{k: v for k, v in (("validation", args.validation), ("max_snap_px", args.max_snap))
-                            if v is not None})
+                         **{k: v for k, v in (("validation", args.validation), ("max_snap_px", args.max_snap),
+                                              ("min_move_px", args.min_move)) if v is not None})
         manifest = build_dataset(args.episodes, args.out, config, overwrite=args.overwrite, progress=True)
     except (DatasetError, ValueError, OSError) as err:
         print(f"handfold build-dataset: {err}", file=sys.stderr)
@@ -153,23 +161,101 @@ def _train(args: argparse.Namespace) -> int:
     from .models import CheckpointError, ModelConfig
     from .training import TrainConfig, train
 
-    if args.model != "picktoplace":
-        print(f"handfold train: only --model picktoplace is trained here, got {args.model!r}", file=sys.stderr)
-        return 2
     if not Path(args.data).is_dir():
         print(f"handfold train: dataset folder {args.data} does not exist (make it with build-dataset)", file=sys.stderr)
         return 2
     try:
         model = ModelConfig(architecture=args.model, width=args.width, depth=args.depth, skips=args.skips)
-        config = TrainConfig(model=model, steps=args.steps, lr=args.lr, batch_size=args.batch_size,
-                             validate_every=args.validate_every, validation_samples=args.validation_samples,
-                             seed=args.seed)
+        options = {} if args.negatives is None else {"negative_ratio": args.negatives}
+        config = TrainConfig.for_model(model, steps=args.steps, lr=args.lr, batch_size=args.batch_size,
+                                       validate_every=args.validate_every,
+                                       validation_samples=args.validation_samples, seed=args.seed, **options)
         summary = train(args.data, args.out, config, device=args.device, resume=not args.restart)
     except (DatasetError, CheckpointError, ValueError, OSError) as err:
         print(f"handfold train: {err}", file=sys.stderr)
         return 2
     print(json.dumps({k: summary[k] for k in ("checkpoint", "steps", "final_loss", "best_val_error", "device")}))
     return 0
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    from .evaluation import evaluate, save_evaluation
+    from .models import CheckpointError
+
+    try:
+        evaluation = evaluate(args.method, args.task, runs=args.runs, configurations=args.configurations,
+                              steps=args.steps, seed=args.seed, checkpoint=args.checkpoint, workers=args.workers)
+    except (CheckpointError, ValueError, OSError) as err:
+        print(f"handfold evaluate: {err}", file=sys.stderr)
+        return 2
+    if args.json:
+        save_evaluation(args.json, evaluation)
+    summary = evaluation.to_dict()
+    print(json.dumps({k: summary[k] for k in ("task", "method", "episodes", "successes", "success_rate",
+                                               "success_interval_95", "iou_mean", "isc_mean")}))
+    return 0
+
+
+def _simulated_calibration(world, arm, noise_px: float, seed: int, grid: int = 5):
+    from .robot import calibration_targets, fit_calibration, simulate_clicks
+
+    targets = calibration_targets(arm.pose, world.config.table, grid=grid)
+    return fit_calibration(simulate_clicks(world.camera, arm.pose, targets, noise_px, seed), targets)
+
+
+def _calibrate(args: argparse.Namespace) -> int:
+    from .robot import CalibrationError, SimulatedArm
+    from .world import ClothWorld
+
+    world = ClothWorld(seed=args.seed)
+    try:
+        calibration = _simulated_calibration(world, SimulatedArm(world), args.noise, args.seed, args.grid)
+    except (CalibrationError, ValueError) as err:
+        print(f"handfold calibrate: {err}", file=sys.stderr)
+        return 2
+    calibration.save(args.out)
+    print(json.dumps({"out": str(args.out), "points": len(calibration.pixels), "table_z": calibration.table_z,
+                      "rms_mm": round(calibration.rms_mm, 3), "max_mm": round(calibration.max_mm, 3)}))
+    return 0
+
+
+def _plan(args: argparse.Namespace) -> int:
+    from .robot import (Calibration, SimulatedArm, SimulatedCamera, choose_grasp_width, dry_run, execute_plan,
+                        path_clearance, plan_pick_and_place)
+    from .world import NARROW_GRASP, WIDE_GRASP, ClothWorld, crumpled
+
+    world = ClothWorld(seed=args.seed)
+    world.set_state(crumpled(world, args.seed))
+    arm, camera = SimulatedArm(world), SimulatedCamera(world)
+    try:
+        calibration = (Calibration.load(args.calibration) if args.calibration
+                       else _simulated_calibration(world, arm, 1.0, args.seed))
+        frame = camera.capture()
+        width = {"narrow": NARROW_GRASP, "wide": WIDE_GRASP}.get(args.width)
+        if width is None:
+            width = choose_grasp_width(frame, world.camera, args.pick, args.place)
+        plan = plan_pick_and_place(calibration.pixel_to_robot(args.pick), calibration.pixel_to_robot(args.place),
+                                   width, table_z=calibration.table_z,
+                                   clearance=path_clearance(frame, world.camera, args.pick, args.place))
+        if args.dry_run:
+            print(dry_run(plan, arm.workspace))
+            return 0
+        before = world.measure()
+        contact = execute_plan(plan, arm, arm.workspace)
+    except (ValueError, OSError, RuntimeError) as err:
+        print(f"handfold plan: {err}", file=sys.stderr)
+        return 2
+    print(plan.describe())
+    print(json.dumps({"contact": None if contact is None else contact.round(4).tolist(),
+                      "grasped_particles": int(arm.last_grasp.size), "before": before.to_dict(),
+                      "after": world.measure().to_dict()}))
+    return 0
+
+
+def _ablate(args: argparse.Namespace) -> int:
+    from .evaluation.ablations import run_from_arguments
+
+    return run_from_arguments(args)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -208,11 +294,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--validation", type=int, help="episodes (the last by name) kept for validation (default 5)")
     p.add_argument("--augment", type=int, help="samples per action, the original included (default 20)")
     p.add_argument("--max-snap", type=float, help="drop actions snapped further than this (64x64 px, default 8)")
+    p.add_argument("--min-move", type=float, help="drop actions that move the cloth less than this (64x64 px)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--overwrite", action="store_true", help="replace an existing dataset folder")
     p.set_defaults(func=_build_dataset)
-    p = sub.add_parser("train", help="train the PickToPlace network on a built dataset")
-    p.add_argument("--model", default="picktoplace", choices=["picktoplace", "pickplace"])
+    p = sub.add_parser("train", help="train the PickToPlace network (or the Pick+Place baseline) on a built dataset")
+    p.add_argument("--model", default="picktoplace", choices=["picktoplace", "pickplace"],
+                   help="picktoplace (the paper's network) or pickplace (the baseline)")
     p.add_argument("--data", required=True, help="dataset folder made by `handfold build-dataset`")
     p.add_argument("--steps", type=int, default=2000)
     p.add_argument("--out", required=True, help="best checkpoint to write (CKPT.last.pt, .log.jsonl, .json beside)")
@@ -223,10 +311,52 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--batch-size", type=int, default=16)
     p.add_argument("--validate-every", type=int, default=500)
     p.add_argument("--validation-samples", type=int, default=32, help="validation observations scored (0 = all)")
+    p.add_argument("--negatives", type=float,
+                   help="share of negative picks per batch (default 0.5 for picktoplace; 0 = the no-negatives "
+                        "ablation; pickplace takes none)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--device", help="cpu or cuda (default: cuda when present)")
     p.add_argument("--restart", action="store_true", help="ignore CKPT.last.pt and start over")
     p.set_defaults(func=_train)
+    p = sub.add_parser("evaluate", help="run a method closed-loop in the cloth world with the paper's protocol")
+    p.add_argument("--method", required=True, help="human, picktoplace, pickplace or random")
+    p.add_argument("--task", default="full", help="full (from the crumpled configurations) or smooth")
+    p.add_argument("--runs", type=int, default=5, help="runs per initial configuration")
+    p.add_argument("--configurations", type=int, nargs="+", help="full task: which of 0 1 2 (default all)")
+    p.add_argument("--steps", type=int, default=15, help="actions per episode")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--checkpoint", help="learned methods: checkpoint file (default data/checkpoints/METHOD.pt)")
+    p.add_argument("--workers", type=int, help="episodes run in parallel processes (default: one per core)")
+    p.add_argument("--json", help="write the evaluation (summary and every episode's record) to this file")
+    p.set_defaults(func=_evaluate)
+    p = sub.add_parser("ablate", help="build, train and evaluate ablations of the shipped PickToPlace")
+    p.add_argument("variants", nargs="+", help="no_negatives, no_augmentation, ground_truth_actions, "
+                                               "demonstrations_5 / _10 / _15, or shipped (the reference)")
+    p.add_argument("--out", default="outputs/ablations", help="one folder per variant is made here")
+    p.add_argument("--steps", type=int, help="training steps (default: the shipped checkpoint's)")
+    p.add_argument("--runs", type=int, default=5, help="evaluation runs per initial configuration")
+    p.add_argument("--tasks", nargs="+", default=["full", "smooth"], help="evaluation tasks")
+    p.add_argument("--base-checkpoint", default="data/checkpoints/picktoplace.pt",
+                   help="the checkpoint whose training recipe the variants change")
+    p.add_argument("--episodes", default="data/episodes", help="folder of tracked episode JSON files")
+    p.add_argument("--recordings", default="data/recordings", help="folder of recordings (for ground truth)")
+    p.add_argument("--workers", type=int, help="evaluation episodes run in parallel (default: one per core)")
+    p.set_defaults(func=_ablate)
+    p = sub.add_parser("calibrate", help="fit the camera pixel -> robot XY map from simulated clicks")
+    p.add_argument("--out", required=True, help="calibration JSON to write")
+    p.add_argument("--grid", type=int, default=5, help="touch points per side of the table (grid x grid)")
+    p.add_argument("--noise", type=float, default=1.0, help="click noise, camera pixels (standard deviation)")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=_calibrate)
+    p = sub.add_parser("plan", help="plan (and run on the simulated arm) one pick-and-place given as camera pixels")
+    p.add_argument("--pick", type=float, nargs=2, required=True, metavar=("U", "V"), help="pick pixel")
+    p.add_argument("--place", type=float, nargs=2, required=True, metavar=("U", "V"), help="place pixel")
+    p.add_argument("--width", choices=["auto", "narrow", "wide"], default="auto",
+                   help="grasp width: the paper's heuristic (auto), 7 mm or 3 cm")
+    p.add_argument("--calibration", help="calibration JSON (default: fitted from simulated clicks)")
+    p.add_argument("--seed", type=int, default=0, help="the crumpled cloth of the simulated world")
+    p.add_argument("--dry-run", action="store_true", help="check and print the plan; move nothing")
+    p.set_defaults(func=_plan)
     return parser
 
 

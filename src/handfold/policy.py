@@ -1,15 +1,18 @@
-"""The PickToPlace policy: score every pick on the cloth, place where its place map peaks (torch).
+"""The policies: PickToPlace scores every pick on the cloth and places where its place map peaks;
+the Pick+Place baseline reads a pick and a place off its two maps (torch).
 
 For each candidate pick p on the cloth mask the network gives a place map; p's score is that map's
 maximum probability (sigmoid of the logits), and the policy returns the best pick and its argmax
 place. The paper's code scored every 2nd mask pixel in batches of 1000; here every mask pixel at
 full 64x64 resolution (a `stride` of 2 reproduces the paper's, and is what validation uses).
 
-Fast without changing the answer: candidates go through the network in large batches, in
-channels_last memory format, under `torch.inference_mode`; on CPU this gives bit-for-bit the logits of
-one-at-a-time evaluation (measured; the tests check the same pick and place). Splitting the first conv into an observation part computed once
-plus a per-pick Gaussian response is exact in arithmetic but not bit-for-bit (a different sum order),
-and an untrained network's scores tie, so that trick was measured and left out.
+Fast: candidates go through the network in batches, in channels_last memory format, under
+`torch.inference_mode`; on CPU this gives bit-for-bit the logits of one-at-a-time evaluation
+(measured; the tests check the same pick and place). On top, the default coarse-to-fine search
+(`Policy`) scores under half of the picks; it is approximate, and its agreement with the exhaustive
+search is measured by `benchmarks/policy_latency.py`. Splitting the first conv into an observation
+part computed once plus a per-pick Gaussian response is exact in arithmetic but not bit-for-bit (a
+different sum order), and saves little (the first conv is a small share of the work), so it is left out.
 Ranking uses the max *logit* (sigmoid is monotonic, and logits do not saturate to ties at 1.0).
 `naive_decide` is the straightforward one-pick-at-a-time evaluation it is measured against.
 """
@@ -22,7 +25,7 @@ import numpy as np
 import torch
 
 from .dataset import Observation, ObservationGeometry, gaussian_heatmaps, observe_frame
-from .models import PickToPlace
+from .models import PickPlace, PickToPlace
 
 
 @dataclass(frozen=True)
@@ -33,6 +36,7 @@ class Decision:
     place: np.ndarray  # (2,) int
     score: float  # max place probability of the chosen pick
     pick_scores: np.ndarray  # (64, 64) float32: each scored pick's max place probability, NaN elsewhere
+    # (for the Pick+Place baseline: its pick map's probabilities)
     place_map: np.ndarray  # (64, 64) float32: place probabilities of the chosen pick
 
 
@@ -65,6 +69,14 @@ def candidate_picks(mask: np.ndarray, stride: int = 1) -> np.ndarray:
         if keep.any():
             ys, xs = ys[keep], xs[keep]
     return np.stack([xs, ys], axis=1).astype(np.int64)
+
+
+def mask_edge(mask: np.ndarray) -> np.ndarray:
+    """The mask pixels with a 4-neighbour off the mask (or off the image): the cloth's outline."""
+    mask = np.asarray(mask, dtype=bool)
+    padded = np.pad(mask, 1)
+    interior = padded[:-2, 1:-1] & padded[2:, 1:-1] & padded[1:-1, :-2] & padded[1:-1, 2:]
+    return mask & ~interior
 
 
 def _as_inputs(observation, mask) -> tuple[np.ndarray, np.ndarray]:
@@ -117,25 +129,149 @@ def naive_decide(model: PickToPlace, observation, mask=None, stride: int = 1) ->
     return _decision(picks, best_t, maps[k], k, size)
 
 
-class Policy:
-    """Batched, exact evaluation of a PickToPlace network over every pick on the cloth.
+SEARCHES = ("exhaustive", "coarse-to-fine")
 
-    `batch_size` picks go through the network at once; `stride` subsamples the candidates (1 =
-    every mask pixel); `channels_last` (default) halves the CPU time. Small batches (16-32) beat
-    large ones on a 2-core CPU (the activations stay in cache; width-8 network, flat cloth: 0.58 s
-    at 32 vs 0.71 s at 128). On a GPU, pass a larger batch. The device is the model's.
+
+class Policy:
+    """Batched evaluation of a PickToPlace network over the picks on the cloth.
+
+    `search="exhaustive"` scores every mask pixel (every `stride`-th with `stride` > 1): exact, the
+    same pick and place as `naive_decide`. `search="coarse-to-fine"` (the default) scores the picks on
+    a stride-2 grid and every pixel of the cloth's outline (where the best picks, corners and edges,
+    usually lie), then the full-resolution neighbours of the `refine_top` best of them, then climbs:
+    while the best pick so far has a mask neighbour not yet scored, it scores those. It returns a pick
+    that beats every scored pick and all its own neighbours, at under half the evaluations on a
+    flat cloth; `benchmarks/policy_latency.py` measures how often it agrees with the exhaustive answer
+    on validation observations (place maps have several near-equal peaks, the four corners of a flat
+    cloth; a grid alone, or fewer refined picks, agreed on 0.85-0.95 of them). Unscored picks are NaN
+    in `Decision.pick_scores`, so figures of the pick map over the whole cloth use the exhaustive search.
+
+    `batch_size` picks go through the network at once; `channels_last` (default) halves the CPU
+    time. Small batches (16-32) beat large ones on a 2-core CPU (the activations stay in cache;
+    width-8 network, flat cloth: 0.58 s at 32 vs 0.71 s at 128). On a GPU, pass a larger batch. The
+    device is the model's.
     """
 
     def __init__(self, model: PickToPlace, batch_size: int = 32, stride: int = 1,
-                 channels_last: bool = True) -> None:
+                 channels_last: bool = True, search: str = "coarse-to-fine", refine_top: int = 32) -> None:
         if not isinstance(model, PickToPlace):
             raise TypeError(f"Policy needs a PickToPlace network, got {type(model).__name__}")
         if int(batch_size) < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        if search not in SEARCHES:
+            raise ValueError(f"search must be one of {SEARCHES}, got {search!r}")
+        if int(refine_top) < 1:
+            raise ValueError(f"refine_top must be >= 1, got {refine_top}")
         self.model = model.eval()
         self.batch_size = int(batch_size)
         self.stride = int(stride)
         self.channels_last = bool(channels_last)
+        self.search = search
+        self.refine_top = int(refine_top)
+        self.device = next(model.parameters()).device
+
+    @property
+    def size(self) -> int:
+        return self.model.config.image_size
+
+    def _score(self, obs: torch.Tensor, picks: np.ndarray) -> tuple[torch.Tensor, int, torch.Tensor]:
+        """Max place logit of each pick, the index of the first best, and that pick's logit map."""
+        size, sigma = self.size, self.model.config.sigma
+        parts, chosen, best_value, best_index = [], None, -np.inf, 0
+        for start in range(0, len(picks), self.batch_size):
+            chunk = picks[start:start + self.batch_size]
+            maps = torch.from_numpy(gaussian_heatmaps(chunk.astype(np.float64), size, sigma))[:, None]
+            x = torch.cat([obs.expand(len(chunk), -1, -1, -1), maps.to(self.device)], dim=1)
+            if self.channels_last:
+                x = x.contiguous(memory_format=torch.channels_last)
+            logits = self.model.body(x)[:, 0]  # (n, H, W): the network on its 2-channel input
+            top = logits.flatten(1).amax(dim=1)
+            parts.append(top)
+            j = int(torch.argmax(top))
+            if float(top[j]) > best_value:  # strict: the first maximum wins, as torch.argmax
+                best_value, best_index, chosen = float(top[j]), start + j, logits[j].clone()
+        if chosen is None:
+            raise ValueError("the network gave no finite place logit for any pick (NaN weights or input?)")
+        return torch.cat(parts), best_index, chosen
+
+    def decide(self, observation, mask=None, stride: int | None = None, search: str | None = None) -> Decision:
+        """The pick and place for a 64x64 observation (an `Observation`, or a depth array + `mask`).
+
+        `stride` > 1 scores only the picks on that grid, exhaustively (the paper's validation);
+        `search` overrides the policy's. Raises ValueError for an empty mask.
+        """
+        depth, mask = _as_inputs(observation, mask)
+        if depth.shape != (self.size, self.size):
+            raise ValueError(f"observation must be {self.size}x{self.size}, got {depth.shape}")
+        stride = self.stride if stride is None else int(stride)
+        search = self.search if search is None else search
+        if search not in SEARCHES:
+            raise ValueError(f"search must be one of {SEARCHES}, got {search!r}")
+        with torch.inference_mode():
+            obs = torch.from_numpy(depth)[None, None].to(self.device)
+            if search == "exhaustive" or stride > 1:
+                picks = candidate_picks(mask, stride)
+                best, k, chosen = self._score(obs, picks)
+                return _decision(picks, best, chosen, k, self.size)
+            return self._coarse_to_fine(obs, mask)
+
+    def _coarse_to_fine(self, obs: torch.Tensor, mask: np.ndarray) -> Decision:
+        picks = candidate_picks(mask)  # row-major, as the exhaustive search, so ties break alike
+        index = np.full(mask.shape, -1, np.int64)
+        index[picks[:, 1], picks[:, 0]] = np.arange(len(picks))
+        values = torch.full((len(picks),), -torch.inf)
+        scored = np.zeros(len(picks), bool)
+        leaders: dict[int, torch.Tensor] = {}  # the place map of each batch's best pick
+
+        def score(candidates: np.ndarray) -> None:
+            todo = np.unique(candidates[~scored[candidates]])
+            if len(todo):
+                top, k, chosen = self._score(obs, picks[todo])
+                values[todo] = top.cpu()
+                scored[todo] = True
+                leaders[int(todo[k])] = chosen
+
+        def neighbours(rows: np.ndarray) -> np.ndarray:
+            xy = picks[rows][:, None, :] + np.array([(dx, dy) for dy in (-1, 0, 1) for dx in (-1, 0, 1)])[None]
+            xy = xy.reshape(-1, 2)
+            inside = (xy >= 0).all(axis=1) & (xy < np.array(mask.shape[::-1])).all(axis=1)
+            found = index[xy[inside, 1], xy[inside, 0]]
+            return found[found >= 0]
+
+        coarse = candidate_picks(mask, 2)
+        edge = np.argwhere(mask_edge(mask))[:, ::-1]
+        score(np.concatenate([index[coarse[:, 1], coarse[:, 0]], index[edge[:, 1], edge[:, 0]]]))
+        score(neighbours(torch.argsort(values, descending=True, stable=True)[:self.refine_top].numpy()))
+        while True:  # climb until the best pick's neighbours are all scored
+            best = int(torch.argmax(values))  # the first maximum in row-major order
+            around = neighbours(np.array([best]))
+            if scored[around].all():
+                break
+            score(around)
+        chosen = leaders.get(best)
+        if chosen is None:  # the best pick led no batch of its own: its map, from one more pass
+            _, _, chosen = self._score(obs, picks[[best]])
+        rows = np.nonzero(scored)[0]
+        return _decision(picks[rows], values[rows], chosen, int(np.searchsorted(rows, best)), self.size)
+
+    def act(self, frame, camera) -> PolicyAction:
+        """Observe a cloth-world `Frame` through `camera`, decide, and map the action to camera pixels
+        and table points (on the cloth's observed surface) for `world.pick_and_place`."""
+        return act_on_frame(self, frame, camera)
+
+
+class PickPlacePolicy:
+    """The Pick+Place baseline's policy: one forward pass gives a pick map and a place map.
+
+    The pick is the pick map's argmax; one predicted off the cloth is moved to the nearest mask pixel
+    (the paper's rule). The place is the place map's argmax, chosen independently of the pick: this
+    is what the baseline lacks, and why its pick and place need not correspond.
+    """
+
+    def __init__(self, model: PickPlace) -> None:
+        if not isinstance(model, PickPlace):
+            raise TypeError(f"PickPlacePolicy needs a PickPlace network, got {type(model).__name__}")
+        self.model = model.eval()
         self.device = next(model.parameters()).device
 
     @property
@@ -145,46 +281,51 @@ class Policy:
     def decide(self, observation, mask=None, stride: int | None = None) -> Decision:
         """The pick and place for a 64x64 observation (an `Observation`, or a depth array + `mask`).
 
+        `stride` is accepted for the `Policy` interface and ignored (one pass scores every pixel).
         Raises ValueError for an empty mask.
         """
         depth, mask = _as_inputs(observation, mask)
         if depth.shape != (self.size, self.size):
             raise ValueError(f"observation must be {self.size}x{self.size}, got {depth.shape}")
-        picks = candidate_picks(mask, self.stride if stride is None else stride)
-        size, sigma = self.size, self.model.config.sigma
-        best_parts, chosen = [], None
-        best_value, best_index = -np.inf, 0
+        on_cloth = candidate_picks(mask)  # raises for an empty mask
         with torch.inference_mode():
-            obs = torch.from_numpy(depth)[None, None].to(self.device)
-            for start in range(0, len(picks), self.batch_size):
-                chunk = picks[start:start + self.batch_size]
-                maps = torch.from_numpy(gaussian_heatmaps(chunk.astype(np.float64), size, sigma))[:, None]
-                x = torch.cat([obs.expand(len(chunk), -1, -1, -1), maps.to(self.device)], dim=1)
-                if self.channels_last:
-                    x = x.contiguous(memory_format=torch.channels_last)
-                logits = self.model.body(x)[:, 0]  # (n, H, W): the network on its 2-channel input
-                top = logits.flatten(1).amax(dim=1)
-                best_parts.append(top)
-                j = int(torch.argmax(top))
-                if float(top[j]) > best_value:  # strict: the first maximum wins, as torch.argmax
-                    best_value, best_index, chosen = float(top[j]), start + j, logits[j].clone()
-            best = torch.cat(best_parts)
-        if chosen is None:
-            raise ValueError("the network gave no finite place logit for any pick (NaN weights or input?)")
-        return _decision(picks, best, chosen, best_index, self.size)
+            logits = self.model(torch.from_numpy(depth)[None, None].to(self.device))[0].float().cpu().numpy()
+        pick_logits, place_logits = logits[0], logits[1]
+        flat = int(np.argmax(pick_logits))
+        pick = np.array([flat % self.size, flat // self.size], dtype=np.int64)
+        if not mask[pick[1], pick[0]]:
+            pick = on_cloth[int(np.argmin(np.sum((on_cloth - pick) ** 2, axis=1)))].copy()
+        flat = int(np.argmax(place_logits))
+        place = np.array([flat % self.size, flat // self.size], dtype=np.int64)
+        pick_map = (1.0 / (1.0 + np.exp(-pick_logits))).astype(np.float32)
+        place_map = (1.0 / (1.0 + np.exp(-place_logits))).astype(np.float32)
+        return Decision(pick=pick, place=place, score=float(pick_map[pick[1], pick[0]]),
+                        pick_scores=pick_map, place_map=place_map)
 
     def act(self, frame, camera) -> PolicyAction:
-        """Observe a cloth-world `Frame` through `camera`, decide, and map the action to camera pixels
-        and table points (on the cloth's observed surface) for `world.pick_and_place`."""
-        observation = observe_frame(frame, camera)
-        decision = self.decide(observation)
-        geometry = ObservationGeometry.of(camera, self.size)
-        pick_uv = geometry.to_camera(decision.pick)
-        place_uv = geometry.to_camera(decision.place)
-        pick_xy = geometry.to_table(decision.pick, camera, observation)
-        place_xy = geometry.to_table(decision.place, camera, observation)
-        return PolicyAction(decision, observation, pick_uv, place_uv, pick_xy, place_xy,
-                            _grasp_width(observation, decision, geometry, camera))
+        """As `Policy.act`: observe, decide, and map the action to camera pixels and table points."""
+        return act_on_frame(self, frame, camera)
+
+
+def make_policy(model: PickToPlace | PickPlace, **options) -> "Policy | PickPlacePolicy":
+    """The policy that goes with `model`'s architecture (`options` go to `Policy`)."""
+    if isinstance(model, PickPlace):
+        return PickPlacePolicy(model)
+    return Policy(model, **options)
+
+
+def act_on_frame(policy, frame, camera) -> PolicyAction:
+    """Observe a cloth-world `Frame` through `camera`, let `policy` (anything with `decide` and
+    `size`) decide, and map its decision to camera pixels, table points and the paper's grasp width."""
+    observation = observe_frame(frame, camera)
+    decision = policy.decide(observation)
+    geometry = ObservationGeometry.of(camera, policy.size)
+    pick_uv = geometry.to_camera(decision.pick)
+    place_uv = geometry.to_camera(decision.place)
+    pick_xy = geometry.to_table(decision.pick, camera, observation)
+    place_xy = geometry.to_table(decision.place, camera, observation)
+    return PolicyAction(decision, observation, pick_uv, place_uv, pick_xy, place_xy,
+                        _grasp_width(observation, decision, geometry, camera))
 
 
 def _grasp_width(observation: Observation, decision: Decision, geometry: ObservationGeometry, camera) -> float:

@@ -1,4 +1,4 @@
-"""Training PickToPlace: Adam, BCE with logits on Gaussian place heatmaps, half negatives (torch).
+"""Training PickToPlace (and the Pick+Place baseline): Adam, BCE with logits on Gaussian heatmaps (torch).
 
     train("outputs/dataset", "outputs/picktoplace.pt", TrainConfig(steps=2000))
 
@@ -15,6 +15,11 @@ validation every `validate_every` steps. Validation error = mean over validation
 squared pixel error of the full pick-and-place selection (the `Policy`, mask subsampled by
 `validation_stride`, 2 as the paper): |pick - demonstrated pick|^2 + |place - demonstrated place|^2
 in 64x64 pixels^2.
+
+The Pick+Place baseline trains with the same loop, data and budget: its two output channels are
+fitted to Gaussians at the demonstrated pick and place (BCE with logits, summed), from the
+observation alone; it has no pick input, so negatives mean nothing to it and `negative_ratio` must
+be 0 (`TrainConfig.for_model` sets it). Its validation error is that of `PickPlacePolicy`.
 
 Batches are a pure function of (seed, step): each epoch a seeded permutation of the training
 samples, cut into full batches, with the dataset's negatives drawn for that epoch. So a run stopped
@@ -38,7 +43,7 @@ from torch.nn import functional as F
 from .dataset import HEATMAP_SIGMA, PickPlaceDataset, StoredDataset, load_dataset
 from .io import write_text_atomic
 from .models import CheckpointError, ModelConfig, build_model, read_checkpoint, save_checkpoint
-from .policy import Policy
+from .policy import make_policy
 
 
 @dataclass(frozen=True)
@@ -62,8 +67,17 @@ class TrainConfig:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         if not self.lr > 0:
             raise ValueError(f"lr must be positive, got {self.lr}")
-        if self.model.architecture != "picktoplace":
-            raise ValueError(f"training here is for 'picktoplace', got {self.model.architecture!r}")
+        if not 0.0 <= self.negative_ratio <= 1.0:
+            raise ValueError(f"negative_ratio must lie in [0, 1], got {self.negative_ratio}")
+        if self.model.architecture == "pickplace" and self.negative_ratio != 0:
+            raise ValueError("the Pick+Place baseline has no pick input, so it trains without negatives: "
+                             f"negative_ratio must be 0, got {self.negative_ratio}")
+
+    @staticmethod
+    def for_model(model: ModelConfig, **options) -> "TrainConfig":
+        """A config for `model` with its architecture's default negatives (0.5 PickToPlace, 0 Pick+Place)."""
+        options.setdefault("negative_ratio", 0.0 if model.architecture == "pickplace" else 0.5)
+        return TrainConfig(model=model, **options)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -105,8 +119,19 @@ def _collate(dataset: PickPlaceDataset, indices: np.ndarray, device: torch.devic
     return {k: torch.stack([it[k] for it in items]).to(device) for k in ("observation", "pick_map", "target")}
 
 
-def validation_error(policy: Policy, stored: StoredDataset, samples: int = 0, stride: int = 2) -> dict[str, float]:
+def _loss(model, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+    """BCE with logits: PickToPlace's place map given the pick; Pick+Place's pick and place maps."""
+    if model.config.architecture == "pickplace":
+        logits = model(batch["observation"])
+        return (F.binary_cross_entropy_with_logits(logits[:, :1], batch["pick_map"]) +
+                F.binary_cross_entropy_with_logits(logits[:, 1:], batch["target"]))
+    return F.binary_cross_entropy_with_logits(model(batch["observation"], batch["pick_map"]), batch["target"])
+
+
+def validation_error(policy, stored: StoredDataset, samples: int = 0, stride: int = 2) -> dict[str, float]:
     """Mean squared pixel error (64x64 px^2) of the policy's pick and place on validation samples.
+
+    `policy`: a `Policy` or `PickPlacePolicy` (anything with `decide(observation, mask, stride=)`).
 
     `samples` > 0 scores that many evenly spaced validation samples; 0 scores all of them.
     """
@@ -136,7 +161,7 @@ def _trim_log(path: Path, step: int) -> None:
 def train(data: str | Path | StoredDataset, out: str | Path, config: TrainConfig | None = None,
           device: str | torch.device | None = None, resume: bool = True, progress: bool = True,
           stop_after: int | None = None) -> dict:
-    """Train PickToPlace on the dataset `data`; best checkpoint to `out` (see the module docstring).
+    """Train PickToPlace (or, by `config.model.architecture`, Pick+Place) on the dataset `data`; best checkpoint to `out` (see the module docstring).
 
     With `resume` and an existing `out.last.pt` of the same config, training continues from it.
     `stop_after` ends the run early after that many steps in total (simulates an interruption; the
@@ -175,7 +200,7 @@ def train(data: str | Path | StoredDataset, out: str | Path, config: TrainConfig
     elif paths["log"].exists():
         paths["log"].unlink()
 
-    policy = Policy(model)
+    policy = make_policy(model)
     end = config.steps if stop_after is None else min(config.steps, int(stop_after))
     log = paths["log"].open("a")
     extra_common = {"train_config": config.to_dict(), "data_sha256": data_hash}
@@ -188,8 +213,7 @@ def train(data: str | Path | StoredDataset, out: str | Path, config: TrainConfig
                 epoch, indices = _batch_indices(len(dataset), config.batch_size, config.seed, step)
                 dataset.set_epoch(epoch)
                 batch = _collate(dataset, indices, device)
-                logits = model(batch["observation"], batch["pick_map"])
-                loss = F.binary_cross_entropy_with_logits(logits, batch["target"])
+                loss = _loss(model, batch)
                 optimizer.zero_grad(set_to_none=True)
                 loss.backward()
                 optimizer.step()

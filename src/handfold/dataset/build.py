@@ -65,12 +65,18 @@ class DatasetConfig:
     the paper. `max_snap_px`: an action whose pick or place lies further than this (64x64 pixels,
     0.625 cm each) from the eroded cloth mask is dropped, not snapped: tracking went wrong there.
     `min_confidence`: tracked steps below this tracking confidence are dropped.
+    `min_move_px`: an action that moves the cloth less than this (pick to place, 64x64 pixels; 3 px
+    = 1.9 cm) is dropped: the demonstrator's small touch-ups (a quarter of its actions move < 1.4 cm)
+    teach the network that the place lies at the pick, and since the policy ranks picks by how
+    sharply their place map peaks, a network trained with them only nudged the cloth by 1-2 px in
+    closed loop (measured on the shipped episodes; 0 keeps every action).
     """
 
     validation: int = 5
     max_snap_px: float = 8.0
     erosion: int = EROSION_PX
     min_confidence: float = 0.0
+    min_move_px: float = 3.0
     seed: int = 0
     augment: AugmentConfig = field(default_factory=AugmentConfig)
 
@@ -79,6 +85,8 @@ class DatasetConfig:
             raise ValueError(f"validation must be a number of episodes >= 0, got {self.validation!r}")
         if not (math.isfinite(self.max_snap_px) and self.max_snap_px >= 0):
             raise ValueError(f"max_snap_px must be >= 0, got {self.max_snap_px}")
+        if not (math.isfinite(self.min_move_px) and self.min_move_px >= 0):
+            raise ValueError(f"min_move_px must be >= 0, got {self.min_move_px}")
         if self.erosion < 0:
             raise ValueError(f"erosion must be >= 0 pixels, got {self.erosion}")
 
@@ -209,6 +217,10 @@ def label_episode(episode_file: str | Path, config: DatasetConfig | None = None,
             continue
         pick_raw = geometry.to_observation(step.pick)
         place_raw = geometry.to_observation(step.place)
+        move = float(np.linalg.norm(place_raw - pick_raw))
+        if move < config.min_move_px:
+            drop(f"the action moves {move:.1f} px (64x64), less than min_move_px {config.min_move_px}", "short_move")
+            continue
         pick, d_pick = snap_to_mask(pick_raw, before.mask, config.erosion)
         place, d_place = snap_to_mask(place_raw, after.mask, config.erosion)
         if d_pick > config.max_snap_px:

@@ -43,15 +43,22 @@ class ActionResult:
         return self.grasped.size == 0
 
 
+def grasp_reach(width: float, spacing: float) -> float:
+    """Radius (m) around the grasp point that fingers opened `width` metres apart take particles from.
+
+    At least 0.75 x the particle spacing, so a pick anywhere on the cloth's surface catches one.
+    """
+    return max(width / 2, 0.75 * spacing)
+
+
 def select_grasp(positions: np.ndarray, point_xy: np.ndarray, width: float, spacing: float,
                  thickness: float) -> np.ndarray:
     """Indices of the particles a grasp of `width` metres at table point `point_xy` takes.
 
-    The fingers reach max(width / 2, 0.75 x particle spacing) around the point, so a pick anywhere
-    on the cloth's surface catches at least one particle. A narrow pinch keeps only the top layer
-    (particles within half a thickness of the highest one); a wide grasp keeps every layer.
+    The fingers reach `grasp_reach(width, spacing)` around the point. A narrow pinch keeps only the
+    top layer (particles within half a thickness of the highest one); a wide grasp keeps every layer.
     """
-    reach = max(width / 2, 0.75 * spacing)
+    reach = grasp_reach(width, spacing)
     d = np.linalg.norm(positions[:, :2] - np.asarray(point_xy)[None, :], axis=1)
     near = np.flatnonzero(d <= reach)
     if near.size == 0:

@@ -1,0 +1,165 @@
+"""The methods an evaluation episode runs: Human, PickToPlace, Pick+Place and Random.
+
+Each method is an *actor*: `act(world)` chooses one pick-and-place for the cloth the world holds now,
+executes it, and returns what it did as a JSON-able dict (None once the method has finished).
+
+- **Human** is the scripted demonstrator (`handfold.world.ScriptedDemonstrator`), the world's stand-in
+  for the paper's human: privileged (it reads the particles), it stops once it has folded twice.
+- **PickToPlace** and **Pick+Place** are the learned policies of `handfold.policy`: they see only the
+  camera's frame, through the dataset's observation function, exactly as at training time.
+- **Random** is the floor: a uniformly random pick on the cloth mask and a uniformly random place in
+  the workspace (64x64 observation pixels), mapped to the table as the learned policies' are.
+
+Learned methods load their checkpoint with `handfold.models.load_checkpoint` (weights only).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..dataset import OBSERVATION_SIZE, Observation
+from ..world import ClothWorld, ScriptedDemonstrator
+
+#: Method names, in the order tables list them.
+METHODS = ("human", "picktoplace", "pickplace", "random")
+#: How the paper (and the tables) name each method.
+METHOD_LABELS = {"human": "Human", "picktoplace": "PickToPlace", "pickplace": "Pick+Place", "random": "Random"}
+#: Learned method -> the checkpoint architecture it loads.
+LEARNED_METHODS = {"picktoplace": "picktoplace", "pickplace": "pickplace"}
+#: Where the shipped checkpoints live, relative to the repository root.
+CHECKPOINT_DIR = Path("data/checkpoints")
+
+
+def check_method(method: str) -> str:
+    """`method` if it is one of METHODS; a ValueError naming the valid ones otherwise."""
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; valid methods: {', '.join(METHODS)}")
+    return method
+
+
+def default_checkpoint(method: str) -> Path:
+    """The shipped checkpoint of a learned method: data/checkpoints/<method>.pt."""
+    if check_method(method) not in LEARNED_METHODS:
+        raise ValueError(f"method {method!r} has no checkpoint; learned methods: {', '.join(LEARNED_METHODS)}")
+    return CHECKPOINT_DIR / f"{method}.pt"
+
+
+def resolve_checkpoint(method: str, checkpoint: str | Path | None = None) -> str | None:
+    """The checkpoint file a method runs with, checked to load as its architecture (None for the
+    methods that need none). Raises ValueError for an unknown method, `CheckpointError` for a
+    missing, unreadable or wrong-architecture checkpoint, and ValueError for a checkpoint given to a
+    method that takes none."""
+    check_method(method)
+    if method not in LEARNED_METHODS:
+        if checkpoint is not None:
+            raise ValueError(f"method {method!r} takes no checkpoint, got {checkpoint}")
+        return None
+    from ..models import load_checkpoint
+
+    path = Path(checkpoint) if checkpoint is not None else default_checkpoint(method)
+    load_checkpoint(path, LEARNED_METHODS[method])
+    return str(path)
+
+
+def load_policy(method: str, checkpoint: str | Path):
+    """The `handfold.policy` policy of a learned method, from its checkpoint (on the CPU)."""
+    from ..models import load_checkpoint
+    from ..policy import make_policy
+
+    if check_method(method) not in LEARNED_METHODS:
+        raise ValueError(f"method {method!r} is not a learned policy; learned methods: {', '.join(LEARNED_METHODS)}")
+    model, _ = load_checkpoint(checkpoint, LEARNED_METHODS[method])
+    return make_policy(model)
+
+
+class RandomPolicy:
+    """Uniform random pick on the cloth mask, uniform random place in the workspace (the floor).
+
+    Has the learned policies' interface (`decide`, `act`), so an episode runs it the same way.
+    """
+
+    def __init__(self, seed: int, size: int = OBSERVATION_SIZE) -> None:
+        self.rng = np.random.default_rng(seed)
+        self.size = int(size)
+
+    def decide(self, observation: Observation, mask=None, stride: int | None = None):
+        """A random pick on `observation`'s mask and a random place anywhere (64x64 pixels)."""
+        from ..policy import Decision, candidate_picks
+
+        mask = observation.mask if mask is None else np.asarray(mask, dtype=bool)
+        picks = candidate_picks(mask)  # raises ValueError for an empty mask
+        pick = picks[int(self.rng.integers(len(picks)))].copy()
+        place = self.rng.integers(0, self.size, size=2).astype(np.int64)
+        uniform = np.full((self.size, self.size), 1.0 / mask.sum(), np.float32)
+        pick_scores = np.where(mask, uniform, np.nan).astype(np.float32)
+        place_map = np.full((self.size, self.size), 1.0 / self.size**2, np.float32)
+        return Decision(pick=pick, place=place, score=float(pick_scores[pick[1], pick[0]]),
+                        pick_scores=pick_scores, place_map=place_map)
+
+    def act(self, frame, camera):
+        """As `handfold.policy.Policy.act`: observe, decide, map to camera pixels and table points."""
+        from ..policy import act_on_frame
+
+        return act_on_frame(self, frame, camera)
+
+
+def _on_table(world: ClothWorld, xy: np.ndarray) -> tuple[np.ndarray, bool]:
+    """`xy` clipped into the table (a robot cannot reach past it); whether it had to be."""
+    half = world.config.table.half - 1e-6
+    clipped = np.clip(np.asarray(xy, dtype=np.float64), -half, half)
+    return clipped, bool(np.any(clipped != xy))
+
+
+class PolicyActor:
+    """Runs a policy with `act(frame, camera)` (learned or random) on the world's camera frames."""
+
+    def __init__(self, policy) -> None:
+        self.policy = policy
+
+    def act(self, world: ClothWorld) -> dict:
+        """Observe the world's noisy camera frame, decide, execute; the action as a dict.
+
+        Raises `ObservationError` when the frame gives no observation, and `SimulationError` (the
+        cloth left as it was) when the action would make the simulation diverge.
+        """
+        action = self.policy.act(world.render(), world.camera)
+        pick, pick_clipped = _on_table(world, action.pick_xy)
+        place, place_clipped = _on_table(world, action.place_xy)
+        decision = action.decision
+        record = {"pick_xy": pick.tolist(), "place_xy": place.tolist(), "grasp_width": float(action.grasp_width),
+                  "pick_px": [int(v) for v in decision.pick], "place_px": [int(v) for v in decision.place],
+                  "score": float(decision.score)}
+        if pick_clipped or place_clipped:
+            record["clipped_to_table"] = True
+        world.pick_and_place(pick, place, float(action.grasp_width))
+        return record
+
+
+class HumanActor:
+    """The scripted demonstrator; finished (None) once it has folded twice or used its actions."""
+
+    def __init__(self, world: ClothWorld, seed: int, max_actions: int) -> None:
+        self.demonstrator = ScriptedDemonstrator(world, seed=seed, max_actions=max_actions)
+
+    def act(self, world: ClothWorld) -> dict | None:
+        if world is not self.demonstrator.world:
+            raise ValueError("a HumanActor acts only on the world it was made for")
+        action = self.demonstrator.step()
+        if action is None:
+            return None
+        return {"pick_xy": action.pick.tolist(), "place_xy": action.place.tolist(),
+                "grasp_width": float(action.grasp_width), "phase": action.phase}
+
+
+def make_actor(method: str, world: ClothWorld, seed: int, max_actions: int, checkpoint: str | None = None):
+    """The actor of `method` for one episode on `world` (seeded; `checkpoint` for learned methods)."""
+    check_method(method)
+    if method == "human":
+        return HumanActor(world, seed, max_actions)
+    if method == "random":
+        return PolicyActor(RandomPolicy(seed))
+    if checkpoint is None:
+        raise ValueError(f"method {method!r} needs a checkpoint (see resolve_checkpoint)")
+    return PolicyActor(load_policy(method, checkpoint))

@@ -1,0 +1,228 @@
+"""handfold.evaluation: episode records, determinism, success intervals, tables, bad inputs, the CLI."""
+
+import json
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from handfold.evaluation import (PAPER_RESULTS, EpisodeRecord, EpisodeSpec, Evaluation, StepRecord,  # noqa: E402
+                                 ablations, episode_seed, episode_specs, evaluate, evaluate_protocol, format_table,
+                                 initial_state, load_evaluation, load_policy, load_protocol, resolve_checkpoint,
+                                 run_episode, run_episodes, save_evaluation, save_protocol, table_rows,
+                                 wilson_interval)
+from handfold.models import CheckpointError, ModelConfig, build_model, save_checkpoint  # noqa: E402
+from handfold.world import ClothWorld  # noqa: E402
+
+
+def _checkpoint(tmp_path, architecture):
+    model = build_model(ModelConfig(architecture=architecture, width=2, depth=1), seed=0)
+    return str(save_checkpoint(tmp_path / f"{architecture}.pt", model))
+
+
+def _strip_timing(doc):
+    return {k: v for k, v in doc.items() if k != "timing"}
+
+
+# ----------------------------------------------------------------- episodes
+def test_episode_record_structure():
+    record = run_episode(EpisodeSpec("random", "smooth", 0, 0, steps=2, keep_images=True))
+    assert [s.step for s in record.steps] == [0, 1, 2]
+    assert record.steps[0].action is None and record.steps[0].coverage > 0.95  # a smooth start
+    action = record.steps[1].action
+    assert set(action) >= {"pick_xy", "place_xy", "grasp_width", "pick_px", "place_px", "score"}
+    assert record.iou == max(s.iou for s in record.steps) and record.isc == max(s.coverage for s in record.steps)
+    assert record.actions == 2 and record.stopped is None
+    assert record.images["initial"].shape == (128, 128, 3) and "best" in record.images
+    doc = record.to_dict()
+    assert set(doc) >= {"method", "task", "configuration", "run", "seed", "success", "iou", "isc", "best_step",
+                        "steps", "initial_iou"}
+    json.dumps(doc)  # JSON-able
+    back = EpisodeRecord.from_dict(doc)
+    assert back.to_dict() == doc
+
+
+def test_human_stops_when_done_and_every_method_starts_from_the_same_cloth(world_factory):
+    human = run_episode(EpisodeSpec("human", "smooth", 0, 1, steps=2))
+    rand = run_episode(EpisodeSpec("random", "smooth", 0, 1, steps=1))
+    assert human.steps[0] == rand.steps[0] and human.seed == rand.seed
+    assert [s.action["phase"] for s in human.steps[1:]] == ["fold1", "fold2"]
+    assert episode_seed(0, "full", 1, 2) != episode_seed(0, "full", 2, 1) != episode_seed(1, "full", 1, 2)
+    world = world_factory()
+    a, b = initial_state(world, "full", 2, 0), initial_state(world, "full", 2, 1)
+    assert not np.allclose(a.positions, b.positions)  # each run re-creates the configuration anew
+    np.testing.assert_array_equal(initial_state(world, "full", 2, 0).positions, a.positions)
+
+
+def test_learned_methods_run_from_a_checkpoint(tmp_path):
+    for method in ("picktoplace", "pickplace"):
+        ckpt = _checkpoint(tmp_path, method)
+        record = run_episode(EpisodeSpec(method, "smooth", 0, 0, steps=1, checkpoint=ckpt))
+        assert record.actions == 1 and len(record.steps[1].action["pick_px"]) == 2
+
+
+def test_same_seeds_give_the_same_json_serial_and_parallel(tmp_path):
+    specs = episode_specs("random", "full", runs=1, configurations=[0, 2], steps=2, seed=7)
+    specs += episode_specs("picktoplace", "smooth", runs=1, steps=1, seed=7,
+                           checkpoint=_checkpoint(tmp_path, "picktoplace"))
+    first = [r.to_dict() for r in run_episodes(specs, workers=1, progress=False)]
+    again = [r.to_dict() for r in run_episodes(specs, workers=1, progress=False)]
+    parallel = [r.to_dict() for r in run_episodes(specs, workers=2, progress=False)]
+    assert first == again == parallel
+    other = [r.to_dict() for r in run_episodes(episode_specs("random", "full", 1, [0, 2], 2, seed=8), 1, False)]
+    assert other != first[:2]
+
+
+# ------------------------------------------------------------ bad inputs
+def test_bad_inputs_raise_clear_errors(tmp_path):
+    with pytest.raises(ValueError, match="unknown method 'nope'"):
+        evaluate("nope", "full", runs=1)
+    with pytest.raises(ValueError, match="unknown task 'nope'"):
+        evaluate("random", "nope", runs=1)
+    with pytest.raises(CheckpointError, match="does not exist"):
+        evaluate("picktoplace", "full", runs=1, checkpoint=tmp_path / "missing.pt")
+    with pytest.raises(CheckpointError, match="not 'pickplace'"):
+        resolve_checkpoint("pickplace", _checkpoint(tmp_path, "picktoplace"))
+    with pytest.raises(ValueError, match="takes no checkpoint"):
+        resolve_checkpoint("human", "x.pt")
+    with pytest.raises(ValueError, match="configurations"):
+        EpisodeSpec("random", "full", configuration=3)
+    with pytest.raises(ValueError, match="single configuration 0"):
+        evaluate("random", "smooth", configurations=[1])
+    with pytest.raises(ValueError, match="runs"):
+        episode_specs("random", "full", runs=0)
+    with pytest.raises(ValueError, match="workers"):
+        run_episodes([], workers=0)
+
+
+# ------------------------------------------------ success counts, tables
+def test_wilson_interval():
+    assert wilson_interval(0, 5) == pytest.approx((0.0, 0.4345), abs=1e-4) and wilson_interval(0, 3)[0] == 0.0
+    assert wilson_interval(5, 5) == pytest.approx((0.5655, 1.0), abs=1e-4)
+    low, high = wilson_interval(13, 15)
+    assert low < 13 / 15 < high and (low, high) == pytest.approx((0.6212, 0.9626), abs=1e-4)
+    with pytest.raises(ValueError):
+        wilson_interval(6, 5)
+    with pytest.raises(ValueError):
+        wilson_interval(0, 0)
+
+
+def _record(method, configuration, run, success):
+    start = StepRecord(0, 0.4, 0.5, False)
+    end = StepRecord(1, 0.27, 0.85, True) if success else StepRecord(1, 0.5, 0.6, False)
+    return EpisodeRecord(method, "full", configuration, run, 0, [start, end])
+
+
+def _evaluation(method, successes_per_config):
+    records = [_record(method, c, r, r < k) for c, k in enumerate(successes_per_config) for r in range(5)]
+    return Evaluation(method, "full", records, runs=5, configurations=(0, 1, 2))
+
+
+def test_success_counting_and_table_rows():
+    ours = _evaluation("picktoplace", [5, 4, 4])
+    base = _evaluation("pickplace", [2, 0, 0])
+    assert ours.successes == 13 and ours.success_rate == pytest.approx(13 / 15)
+    assert ours.per_configuration()[1]["successes"] == 4
+    rows = table_rows({"picktoplace": ours, "pickplace": base}, "full")
+    assert [(r["configuration"], r["method"]) for r in rows][:2] == [(0, "picktoplace"), (0, "pickplace")]
+    mean = [r for r in rows if r["configuration"] == "mean" and r["method"] == "picktoplace"][0]
+    assert mean["successes"] == pytest.approx(13 / 3) and mean["runs"] == 5 and mean["episodes"] == 15
+    assert (mean["success_low"], mean["success_high"]) == pytest.approx(wilson_interval(13, 15))
+    assert mean["paper_successes"] == PAPER_RESULTS["full"]["picktoplace"]["mean"][0]
+    assert mean["iou"] == pytest.approx((13 * 0.85 + 2 * 0.6) / 15)
+    text = format_table(rows)
+    assert "| Mean | PickToPlace | 4.333/5 |" in text and "0.818" in text and text.count("\n") == len(rows) + 1
+    with pytest.raises(ValueError, match="not of task"):
+        table_rows({"picktoplace": ours}, "smooth")
+
+
+def test_protocol_json_round_trip_and_figures(tmp_path):
+    results = evaluate_protocol(["human", "random"], ["smooth"], runs=1, steps=1, workers=1, progress=False,
+                                keep_images=True)
+    evaluation = results["smooth"]["random"]
+    save_evaluation(tmp_path / "one.json", evaluation)
+    assert _strip_timing(load_evaluation(tmp_path / "one.json").to_dict()) == _strip_timing(evaluation.to_dict())
+    save_protocol(tmp_path / "all.json", results)
+    back = load_protocol(tmp_path / "all.json")
+    assert set(back["smooth"]) == {"human", "random"}
+    doc = json.loads((tmp_path / "all.json").read_text())
+    assert [r["method"] for r in doc["tables"]["smooth"]] == ["human", "random", "human", "random"]
+
+    from handfold.evaluation import figures
+
+    records = [_record("picktoplace", 0, 0, True), _record("picktoplace", 0, 1, False)]
+    success, failure = figures.success_and_failure(records)
+    assert success.success and not failure.success
+    human = _record("human", 0, 0, True)
+    assert figures.success_and_failure(records[1:], fallback=[human]) == (human, records[1])
+    figures.plot_episode_metrics([success, failure])
+    figures.plot_gallery(results)
+    world = ClothWorld(seed=0)
+    policies = {m: load_policy(m, _checkpoint(tmp_path, m)) for m in ("pickplace", "picktoplace")}
+    examples = figures.first_fold_examples(world, [initial_state(world, "smooth", 0, 0)], policies)
+    assert 0.0 <= examples[0]["pickplace"]["fold_iou"] <= 1.0
+    ex = examples[0]
+    figures.plot_correspondence(ex["observation"], ex["pickplace"]["action"].decision,
+                                ex["picktoplace"]["action"].decision, 0.5, 0.9)
+    plt.close("all")
+
+
+# ------------------------------------------------------------------- CLI
+def test_cli_writes_the_documented_json(tmp_path, capsys):
+    from handfold.cli import main
+
+    out = tmp_path / "eval.json"
+    assert main(["evaluate", "--method", "random", "--task", "smooth", "--runs", "1", "--steps", "1",
+                 "--workers", "1", "--json", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert set(doc) >= {"task", "method", "episodes", "success_rate", "iou_mean", "isc_mean", "records",
+                        "success_interval_95", "per_configuration"}
+    assert doc["task"] == "smooth" and doc["method"] == "random" and doc["episodes"] == len(doc["records"]) == 1
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["episodes"] == 1
+    assert main(["evaluate", "--method", "picktoplace", "--checkpoint", str(tmp_path / "no.pt"), "--runs", "1"]) == 2
+    assert "does not exist" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------- ablations
+RECORDINGS = Path(__file__).resolve().parents[1] / "data" / "recordings"
+EPISODES = Path(__file__).resolve().parents[1] / "data" / "episodes"
+
+
+def test_ground_truth_episode_is_what_tracking_would_give():
+    from handfold.recording import load_ground_truth
+    from handfold.tracking import Episode
+
+    gt = ablations.ground_truth_episode(RECORDINGS / "episode_000")
+    truth = load_ground_truth(RECORDINGS / "episode_000")
+    tracked = Episode.load(EPISODES / "episode_000.json")
+    assert len(gt.steps) == len(truth["actions"]) and all(s.complete for s in gt.steps)
+    assert gt.steps[0].pick == truth["actions"][0]["pick"]["pixel"] and gt.image_size == tracked.image_size
+    for s in gt.steps:  # observations inside the true still intervals, around the action
+        assert s.before_interval[0] <= s.observation_before < s.before_interval[1] <= s.grasp_frame
+        assert s.release_frame <= s.after_interval[0] == s.observation_after
+    assert Episode.from_dict(gt.to_dict()).to_dict() == gt.to_dict()
+
+
+def test_variants_are_one_parameter_away(tmp_path):
+    from handfold.training import TrainConfig
+
+    base = TrainConfig(steps=100)
+    assert ablations.variant_train_config(ablations.ABLATIONS["no_negatives"], base).negative_ratio == 0.0
+    assert ablations.variant_train_config(ablations.ABLATIONS["no_augmentation"], base) == base
+    assert ablations.variant_train_config(ablations.ABLATIONS["shipped"], base, steps=7).steps == 7
+    files = ablations.variant_episodes(ablations.ABLATIONS["demonstrations_5"], EPISODES)
+    assert [f.name for f in files] == [f"episode_{k:03d}.json" for k in (0, 1, 2, 3, 4, 10, 11, 12, 13, 14)]
+    with pytest.raises(ValueError, match="needs 15 training"):
+        ablations.variant_episodes(ablations.ABLATIONS["demonstrations_15"], EPISODES)
+    with pytest.raises(ValueError, match="actions must be one of"):
+        ablations.Variant("x", actions="guessed")
+    variant = ablations.Variant("tiny", actions="ground_truth", demonstrations=1, validation=1, augment_factor=1)
+    manifest = ablations.build_variant_dataset(variant, tmp_path / "tiny" / "dataset", EPISODES, RECORDINGS)
+    assert [e["name"] for e in manifest["episodes"]] == ["episode_000", "episode_014"]
+    assert manifest["config"]["augment"]["factor"] == 1
+    assert manifest["counts"]["train"]["samples"] == manifest["counts"]["train"]["actions"] > 0
