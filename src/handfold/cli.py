@@ -294,7 +294,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--validation", type=int, help="episodes (the last by name) kept for validation (default 5)")
     p.add_argument("--augment", type=int, help="samples per action, the original included (default 20)")
     p.add_argument("--max-snap", type=float, help="drop actions snapped further than this (64x64 px, default 8)")
-    p.add_argument("--min-move", type=float, help="drop actions that move the cloth less than this (64x64 px)")
+    p.add_argument("--min-move", type=float,
+                   help="drop actions that move the cloth less than this (64x64 px, default 3; 0 keeps all)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--overwrite", action="store_true", help="replace an existing dataset folder")
     p.set_defaults(func=_build_dataset)
