@@ -20,7 +20,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from ..world import ClothWorld, Frame
-from ..world.actions import grasp_reach, select_grasp
+from ..world.actions import grasp_reach, min_jerk, select_grasp
 from ..world.camera import Camera
 from ..world.config import TableConfig
 from ..world.physics import SimulationError
@@ -163,11 +163,6 @@ def exact_pixel_to_robot(camera: Camera, pose: TablePose) -> np.ndarray:
     return np.stack([xy[1] - xy[0], xy[2] - xy[0], xy[0]], axis=1)
 
 
-def _min_jerk(n: int) -> np.ndarray:
-    t = np.arange(1, n + 1) / n
-    return 10 * t**3 - 15 * t**4 + 6 * t**5
-
-
 class SimulatedArm:
     """A robot arm with a parallel gripper over a `ClothWorld`, implementing `Robot`.
 
@@ -268,7 +263,7 @@ class SimulatedArm:
         duration = max(1.875 * float(np.linalg.norm(target - self.position)) / speed,
                        1.875 * abs(yaw - self.yaw) / WRIST_SPEED)
         n = max(1, int(math.ceil(duration / dt)))
-        s = _min_jerk(n)
+        s = min_jerk(np.arange(1, n + 1) / n)
         path = self.position + s[:, None] * (target - self.position)
         yaws = self.yaw + s * (yaw - self.yaw)
         if self.holding:

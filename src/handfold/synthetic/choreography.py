@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..world.actions import ActionResult
+from ..world.actions import ActionResult, min_jerk
 from ..world.camera import Camera
 from .hand import HandKinematics, HandPose, hand_quaternion, open_pose, pinch_pose, rotation_matrix
 
@@ -73,8 +73,7 @@ class ActionScript:
 
 
 def _min_jerk(n: int) -> np.ndarray:
-    t = np.linspace(0.0, 1.0, max(n, 2))
-    return 10 * t**3 - 15 * t**4 + 6 * t**5
+    return min_jerk(np.linspace(0.0, 1.0, max(n, 2)))
 
 
 class Choreographer:

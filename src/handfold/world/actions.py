@@ -78,14 +78,18 @@ def surface_height(positions: np.ndarray, point_xy: np.ndarray, exclude: np.ndar
     return float(positions[near, 2].max()) if near.any() else 0.0
 
 
+def min_jerk(t: np.ndarray) -> np.ndarray:
+    """Minimum-jerk progress 10t^3 - 15t^4 + 6t^5 at times `t` in [0, 1]: starts and stops at rest."""
+    return 10 * t**3 - 15 * t**4 + 6 * t**5
+
+
 def arc_path(start: np.ndarray, end: np.ndarray, lift: float, steps: int) -> np.ndarray:
     """Gripper waypoints from `start` to `end` (3-D, metres): straight in xy, an arc in z.
 
     Progress s follows a minimum-jerk profile (the hand starts and stops smoothly) and the height is
     base + lift * sin(pi * s), which lays a fold down instead of dragging the cloth.
     """
-    t = np.linspace(0.0, 1.0, steps + 1)[1:]
-    s = 10 * t**3 - 15 * t**4 + 6 * t**5
+    s = min_jerk(np.linspace(0.0, 1.0, steps + 1)[1:])
     xy = start[None, :2] + s[:, None] * (end[None, :2] - start[None, :2])
     z = start[2] + s * (end[2] - start[2]) + lift * np.sin(math.pi * s)
     return np.concatenate([xy, z[:, None]], axis=1)
