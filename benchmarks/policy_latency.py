@@ -46,6 +46,12 @@ def main() -> None:
     parser.add_argument("--device", help="cpu or cuda (default: cuda when present)")
     parser.add_argument("--dataset", help="dataset folder whose validation split measures agreement")
     parser.add_argument("--agreement-samples", type=int, default=200)
+    parser.add_argument("--screen", default="auto", choices=("auto", "float32", "bfloat16"),
+                        help="precision the coarse-to-fine search screens picks in (auto: bfloat16 on "
+                             "CPUs with native bfloat16 units; float32 verifies the best either way)")
+    parser.add_argument("--verify-top", type=int, default=16)
+    parser.add_argument("--refine-top", type=int, default=32)
+    parser.add_argument("--edge-band", type=int, default=2)
     args = parser.parse_args()
 
     import numpy as np
@@ -70,7 +76,8 @@ def main() -> None:
     flat = observe_frame(world.render(noise=False), world.camera)
     world.set_state(crumpled(world, 1))
     observations = [flat, observe_frame(world.render(noise=False), world.camera)]
-    policy = Policy(model, batch_size=args.batch_size)
+    policy = Policy(model, batch_size=args.batch_size, screen=args.screen, verify_top=args.verify_top,
+                    refine_top=args.refine_top, edge_band=args.edge_band)
 
     def timed(fn, repeats):
         times = []
@@ -98,6 +105,7 @@ def main() -> None:
     agree, scored_share = _agreement(policy, args.dataset, args.agreement_samples)
     print(json.dumps({
         "mask_pixels": int(flat.mask.sum()), "decision_s_median": decision_s, "search": policy.search,
+        "screen": policy.screen, "verify_top": policy.verify_top, "refine_top": policy.refine_top, "edge_band": policy.edge_band,
         "exhaustive_s_median": exhaustive_s, "naive_s_median": naive_s,
         "naive": "one pick at a time through the whole network",
         "speedup": naive_s / decision_s, "agreement": float(np.mean(agree)), "agreement_observations": len(agree),

@@ -57,7 +57,7 @@ def test_coarse_to_fine_returns_an_exactly_scored_local_maximum(seed):
     mask[14:44, 18:50] = True
     depth = (rng.random((64, 64)) * 0.4 * mask).astype(np.float32)
     exact = Policy(model, search="exhaustive").decide(depth, mask)
-    fast = Policy(model, batch_size=16, refine_top=4).decide(depth, mask)
+    fast = Policy(model, batch_size=16, refine_top=4, screen="float32").decide(depth, mask)
     x, y = fast.pick
     scored = np.isfinite(fast.pick_scores)
     assert mask[y, x] and scored.sum() < 0.5 * mask.sum()  # far fewer evaluations than exhaustive
@@ -70,6 +70,41 @@ def test_coarse_to_fine_returns_an_exactly_scored_local_maximum(seed):
     np.testing.assert_allclose(fast.place_map, reference.place_map, rtol=1e-5, atol=1e-6)
     if np.array_equal(exact.pick, fast.pick):
         assert np.array_equal(exact.place, fast.place)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_bfloat16_screening_returns_an_exact_float32_local_maximum(seed):
+    """Screened in bfloat16, the search still returns a pick whose score, place and place map are
+    float32-exact, and that no full-resolution neighbour beats in float32."""
+    model = _random_model(seed)
+    rng = np.random.default_rng(seed)
+    mask = np.zeros((64, 64), bool)
+    mask[14:44, 18:50] = True
+    depth = (rng.random((64, 64)) * 0.4 * mask).astype(np.float32)
+    exact = Policy(model, search="exhaustive").decide(depth, mask)
+    policy = Policy(model, batch_size=16, refine_top=4, screen="bfloat16", verify_top=4)
+    assert policy.screen == "bfloat16"
+    fast = policy.decide(depth, mask)
+    x, y = fast.pick
+    assert mask[y, x]
+    assert fast.score == pytest.approx(float(exact.pick_scores[y, x]), rel=1e-5, abs=1e-6)
+    assert fast.score >= np.nanmax(exact.pick_scores[y - 1:y + 2, x - 1:x + 2]) - 1e-6
+    reference = naive_decide(model, depth, np.eye(1, 64 * 64, y * 64 + x, dtype=bool).reshape(64, 64))
+    assert np.array_equal(fast.place, reference.place)
+    np.testing.assert_allclose(fast.place_map, reference.place_map, rtol=1e-5, atol=1e-6)
+    scored = np.isfinite(fast.pick_scores)  # screened scores: bfloat16-close to the exact ones
+    np.testing.assert_allclose(fast.pick_scores[scored], exact.pick_scores[scored], atol=0.05)
+
+
+def test_screen_is_chosen_by_the_hardware():
+    from handfold.policy import bfloat16_is_fast
+
+    model = _random_model(0)
+    assert Policy(model).screen == ("bfloat16" if bfloat16_is_fast(torch.device("cpu")) else "float32")
+    with pytest.raises(ValueError, match="screen"):
+        Policy(model, screen="float16")
+    with pytest.raises(ValueError, match="edge_band"):
+        Policy(model, edge_band=0)
 
 
 def test_coarse_to_fine_finds_the_peak_of_a_smooth_score():
@@ -93,9 +128,10 @@ def test_coarse_to_fine_finds_the_peak_of_a_smooth_score():
     model.body = Bump()
     mask = np.zeros((64, 64), bool)
     mask[10:50, 12:52] = True
-    d = Policy(model, refine_top=1).decide(mask.astype(np.float32), mask)
-    assert tuple(d.pick) == (37, 22) and tuple(d.place) == (10, 10)
-    assert np.isfinite(d.pick_scores).sum() < 0.4 * mask.sum()
+    for screen in ("float32", "bfloat16"):
+        d = Policy(model, refine_top=1, screen=screen).decide(mask.astype(np.float32), mask)
+        assert tuple(d.pick) == (37, 22) and tuple(d.place) == (10, 10)
+        assert np.isfinite(d.pick_scores).sum() < 0.45 * mask.sum()
 
 
 def test_stride_subsamples_candidates():
@@ -177,3 +213,8 @@ def test_mask_edge_is_the_outline():
     edge = mask_edge(mask)
     assert edge[10, 30:40].all() and edge[19, 30:40].all() and edge[10:20, 30].all() and edge[10:20, 39].all()
     assert not edge[11:19, 31:39].any() and edge.sum() == 36 + 8
+    band = mask_edge(mask, 2)  # the outline and the ring inside it
+    assert band[11, 31:39].all() and band[11:19, 31].all() and not band[12:18, 32:38].any()
+    assert band.sum() == 36 + 28 + 9
+    with pytest.raises(ValueError, match="width"):
+        mask_edge(mask, 0)

@@ -618,7 +618,8 @@ peak.
 
 What we do differently from the paper's code: the pick channel uses the same `HEATMAP_SIGMA` in
 training and at test time (it used 3 and 2); every mask pixel is a candidate at test time (it scored
-every 2nd) and a coarse-to-fine search finds the best one at a third of the cost; validation scores
+every 2nd) and a coarse-to-fine search finds the best one at a quarter of the cost (it screens in
+bfloat16 where the CPU has native units for it, and re-scores the best picks in float32); validation scores
 every 2nd, as the paper; the dataset leaves out the demonstrator's touch-ups that move the cloth
 less than 1.9 cm (notebook 02: with them, the policy learned to nudge); checkpoints carry their
 config and load with `torch.load(weights_only=True)`; training resumes exactly after an interruption.

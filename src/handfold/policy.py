@@ -9,10 +9,12 @@ full 64x64 resolution (a `stride` of 2 reproduces the paper's, and is what valid
 Fast: candidates go through the network in batches, in channels_last memory format, under
 `torch.inference_mode`; on CPU this gives bit-for-bit the logits of one-at-a-time evaluation
 (measured; the tests check the same pick and place). On top, the default coarse-to-fine search
-(`Policy`) scores under half of the picks; it is approximate, and its agreement with the exhaustive
-search is measured by `benchmarks/policy_latency.py`. Splitting the first conv into an observation
-part computed once plus a per-pick Gaussian response is exact in arithmetic but not bit-for-bit (a
-different sum order), and saves little (the first conv is a small share of the work), so it is left out.
+(`Policy`) scores under half of the picks, and on a CPU with native bfloat16 units it screens them
+in bfloat16 and re-scores the best in float32, so the answer it returns is float32-exact. It is
+approximate only in which picks it looks at; `benchmarks/policy_latency.py` measures how often it
+agrees with the exhaustive search on validation observations. Splitting the first conv into an
+observation part computed once plus a per-pick Gaussian response would save ~1% of the work (the
+first conv is 0.6 M of the width-8 network's ~51 M multiply-adds per pick), so it is left out.
 Ranking uses the max *logit* (sigmoid is monotonic, and logits do not saturate to ties at 1.0).
 `naive_decide` is the straightforward one-pick-at-a-time evaluation it is measured against.
 """
@@ -71,11 +73,16 @@ def candidate_picks(mask: np.ndarray, stride: int = 1) -> np.ndarray:
     return np.stack([xs, ys], axis=1).astype(np.int64)
 
 
-def mask_edge(mask: np.ndarray) -> np.ndarray:
-    """The mask pixels with a 4-neighbour off the mask (or off the image): the cloth's outline."""
+def mask_edge(mask: np.ndarray, width: int = 1) -> np.ndarray:
+    """The mask pixels within `width` 4-neighbour steps of a pixel off the mask (or off the image):
+    the cloth's outline (`width` 1) and the rings just inside it."""
     mask = np.asarray(mask, dtype=bool)
-    padded = np.pad(mask, 1)
-    interior = padded[:-2, 1:-1] & padded[2:, 1:-1] & padded[1:-1, :-2] & padded[1:-1, 2:]
+    if int(width) < 1:
+        raise ValueError(f"width must be >= 1, got {width}")
+    interior = mask
+    for _ in range(int(width)):
+        padded = np.pad(interior, 1)
+        interior = padded[:-2, 1:-1] & padded[2:, 1:-1] & padded[1:-1, :-2] & padded[1:-1, 2:] & interior
     return mask & ~interior
 
 
@@ -130,21 +137,39 @@ def naive_decide(model: PickToPlace, observation, mask=None, stride: int = 1) ->
 
 
 SEARCHES = ("exhaustive", "coarse-to-fine")
+SCREENS = ("auto", "float32", "bfloat16")
+
+
+def bfloat16_is_fast(device: torch.device) -> bool:
+    """Whether this CPU has native bfloat16 matrix units (AMX or AVX512-BF16), where bfloat16
+    convolutions run 2-3x faster than float32 (measured, width-8 network). Elsewhere bfloat16 is
+    emulated and slower, so the coarse-to-fine search screens in float32."""
+    if device.type != "cpu":
+        return False
+    cpu = torch.cpu
+    return bool(getattr(cpu, "_is_amx_tile_supported", lambda: False)()
+                or getattr(cpu, "_is_avx512_bf16_supported", lambda: False)())
 
 
 class Policy:
     """Batched evaluation of a PickToPlace network over the picks on the cloth.
 
-    `search="exhaustive"` scores every mask pixel (every `stride`-th with `stride` > 1): exact, the
-    same pick and place as `naive_decide`. `search="coarse-to-fine"` (the default) scores the picks on
-    a stride-2 grid and every pixel of the cloth's outline (where the best picks, corners and edges,
-    usually lie), then the full-resolution neighbours of the `refine_top` best of them, then climbs:
-    while the best pick so far has a mask neighbour not yet scored, it scores those. It returns a pick
-    that beats every scored pick and all its own neighbours, at under half the evaluations on a
-    flat cloth; `benchmarks/policy_latency.py` measures how often it agrees with the exhaustive answer
-    on validation observations (place maps have several near-equal peaks, the four corners of a flat
-    cloth; a grid alone, or fewer refined picks, agreed on 0.85-0.95 of them). Unscored picks are NaN
-    in `Decision.pick_scores`, so figures of the pick map over the whole cloth use the exhaustive search.
+    `search="exhaustive"` scores every mask pixel (every `stride`-th with `stride` > 1) in float32:
+    exact, the same pick and place as `naive_decide`. `search="coarse-to-fine"` (the default) scores
+    the picks on a stride-2 grid and every pixel within `edge_band` pixels of the cloth's outline,
+    then the full-resolution neighbours of the `refine_top` best, then climbs: while the best pick so
+    far has a mask neighbour not yet scored, it scores those. Why the band: the demonstrated picks lie
+    on the cloth's edge (snapped 1-2 px inside it), and a trained network's best pick is often a lone
+    spike there, above neighbours that score 10x lower; with the outline alone the search missed
+    2 of 110 validation observations, with a 2-px band none (of 260, in simulation on exact scores).
+
+    `screen` is the precision of that search: "bfloat16" (what "auto" picks on a CPU with AMX or
+    AVX512-BF16) runs 2x faster; the `verify_top` best screened picks are then re-scored in float32
+    and the climb is repeated on float32 scores, so the returned pick is a float32-exact local
+    maximum with its float32 place map. Picks scored only in the screen keep their bfloat16 scores
+    in `Decision.pick_scores` (about 0.01 off). "float32" screens in float32. Unscored picks are NaN
+    in `Decision.pick_scores`, so figures of the pick map over the whole cloth use the exhaustive
+    search. On another CPU "auto" may choose float32 and, rarely, another of near-tied picks.
 
     `batch_size` picks go through the network at once; `channels_last` (default) halves the CPU
     time. Small batches (16-32) beat large ones on a 2-core CPU (the activations stay in cache;
@@ -153,7 +178,8 @@ class Policy:
     """
 
     def __init__(self, model: PickToPlace, batch_size: int = 32, stride: int = 1,
-                 channels_last: bool = True, search: str = "coarse-to-fine", refine_top: int = 32) -> None:
+                 channels_last: bool = True, search: str = "coarse-to-fine", refine_top: int = 32,
+                 screen: str = "auto", verify_top: int = 16, edge_band: int = 2) -> None:
         if not isinstance(model, PickToPlace):
             raise TypeError(f"Policy needs a PickToPlace network, got {type(model).__name__}")
         if int(batch_size) < 1:
@@ -162,20 +188,34 @@ class Policy:
             raise ValueError(f"search must be one of {SEARCHES}, got {search!r}")
         if int(refine_top) < 1:
             raise ValueError(f"refine_top must be >= 1, got {refine_top}")
+        if screen not in SCREENS:
+            raise ValueError(f"screen must be one of {SCREENS}, got {screen!r}")
+        if int(verify_top) < 1:
+            raise ValueError(f"verify_top must be >= 1, got {verify_top}")
+        if int(edge_band) < 1:
+            raise ValueError(f"edge_band must be >= 1, got {edge_band}")
         self.model = model.eval()
         self.batch_size = int(batch_size)
         self.stride = int(stride)
         self.channels_last = bool(channels_last)
         self.search = search
         self.refine_top = int(refine_top)
+        self.verify_top = int(verify_top)
+        self.edge_band = int(edge_band)
         self.device = next(model.parameters()).device
+        if screen == "auto":
+            screen = "bfloat16" if bfloat16_is_fast(self.device) else "float32"
+        #: the precision the coarse-to-fine search screens picks in (float32 verifies the best)
+        self.screen = screen
 
     @property
     def size(self) -> int:
         return self.model.config.image_size
 
-    def _score(self, obs: torch.Tensor, picks: np.ndarray) -> tuple[torch.Tensor, int, torch.Tensor]:
-        """Max place logit of each pick, the index of the first best, and that pick's logit map."""
+    def _score(self, obs: torch.Tensor, picks: np.ndarray,
+               bfloat16: bool = False) -> tuple[torch.Tensor, int, torch.Tensor]:
+        """Max place logit of each pick, the index of the first best, and that pick's logit map
+        (float32 logits; with `bfloat16`, computed under bfloat16 autocast)."""
         size, sigma = self.size, self.model.config.sigma
         parts, chosen, best_value, best_index = [], None, -np.inf, 0
         for start in range(0, len(picks), self.batch_size):
@@ -184,7 +224,11 @@ class Policy:
             x = torch.cat([obs.expand(len(chunk), -1, -1, -1), maps.to(self.device)], dim=1)
             if self.channels_last:
                 x = x.contiguous(memory_format=torch.channels_last)
-            logits = self.model.body(x)[:, 0]  # (n, H, W): the network on its 2-channel input
+            if bfloat16:
+                with torch.autocast(self.device.type, dtype=torch.bfloat16):
+                    logits = self.model.body(x)[:, 0].float()
+            else:
+                logits = self.model.body(x)[:, 0]  # (n, H, W): the network on its 2-channel input
             top = logits.flatten(1).amax(dim=1)
             parts.append(top)
             j = int(torch.argmax(top))
@@ -219,17 +263,6 @@ class Policy:
         picks = candidate_picks(mask)  # row-major, as the exhaustive search, so ties break alike
         index = np.full(mask.shape, -1, np.int64)
         index[picks[:, 1], picks[:, 0]] = np.arange(len(picks))
-        values = torch.full((len(picks),), -torch.inf)
-        scored = np.zeros(len(picks), bool)
-        leaders: dict[int, torch.Tensor] = {}  # the place map of each batch's best pick
-
-        def score(candidates: np.ndarray) -> None:
-            todo = np.unique(candidates[~scored[candidates]])
-            if len(todo):
-                top, k, chosen = self._score(obs, picks[todo])
-                values[todo] = top.cpu()
-                scored[todo] = True
-                leaders[int(todo[k])] = chosen
 
         def neighbours(rows: np.ndarray) -> np.ndarray:
             xy = picks[rows][:, None, :] + np.array([(dx, dy) for dy in (-1, 0, 1) for dx in (-1, 0, 1)])[None]
@@ -238,26 +271,62 @@ class Policy:
             found = index[xy[inside, 1], xy[inside, 0]]
             return found[found >= 0]
 
+        screened = _Scores(self, obs, picks, bfloat16=self.screen == "bfloat16")
         coarse = candidate_picks(mask, 2)
-        edge = np.argwhere(mask_edge(mask))[:, ::-1]
-        score(np.concatenate([index[coarse[:, 1], coarse[:, 0]], index[edge[:, 1], edge[:, 0]]]))
-        score(neighbours(torch.argsort(values, descending=True, stable=True)[:self.refine_top].numpy()))
-        while True:  # climb until the best pick's neighbours are all scored
-            best = int(torch.argmax(values))  # the first maximum in row-major order
-            around = neighbours(np.array([best]))
-            if scored[around].all():
-                break
-            score(around)
-        chosen = leaders.get(best)
+        edge = np.argwhere(mask_edge(mask, self.edge_band))[:, ::-1]
+        screened.score(np.concatenate([index[coarse[:, 1], coarse[:, 0]], index[edge[:, 1], edge[:, 0]]]))
+        screened.score(neighbours(screened.ranking()[:self.refine_top]))
+        screened.climb(neighbours)
+        if self.screen == "float32":
+            final = screened
+        else:  # verify in float32: the best screened picks, then climb on exact scores
+            final = _Scores(self, obs, picks, bfloat16=False)
+            final.score(screened.ranking()[:self.verify_top])
+            final.climb(neighbours)
+        best = int(torch.argmax(final.values))
+        chosen = final.leaders.get(best)
         if chosen is None:  # the best pick led no batch of its own: its map, from one more pass
             _, _, chosen = self._score(obs, picks[[best]])
-        rows = np.nonzero(scored)[0]
+        values = torch.where(torch.from_numpy(final.scored), final.values, screened.values)
+        rows = np.nonzero(screened.scored | final.scored)[0]
         return _decision(picks[rows], values[rows], chosen, int(np.searchsorted(rows, best)), self.size)
 
     def act(self, frame, camera) -> PolicyAction:
         """Observe a cloth-world `Frame` through `camera`, decide, and map the action to camera pixels
         and table points (on the cloth's observed surface) for `world.pick_and_place`."""
         return act_on_frame(self, frame, camera)
+
+
+class _Scores:
+    """The coarse-to-fine search's book of scored picks, in one precision."""
+
+    def __init__(self, policy: Policy, obs: torch.Tensor, picks: np.ndarray, bfloat16: bool) -> None:
+        self.policy, self.obs, self.picks, self.bfloat16 = policy, obs, picks, bfloat16
+        self.values = torch.full((len(picks),), -torch.inf)
+        self.scored = np.zeros(len(picks), bool)
+        self.leaders: dict[int, torch.Tensor] = {}  # the place map of each batch's best pick
+
+    def score(self, candidates: np.ndarray) -> None:
+        todo = np.unique(candidates[~self.scored[candidates]])
+        if len(todo):
+            top, k, chosen = self.policy._score(self.obs, self.picks[todo], self.bfloat16)
+            self.values[todo] = top.cpu()
+            self.scored[todo] = True
+            self.leaders[int(todo[k])] = chosen
+
+    def ranking(self) -> np.ndarray:
+        """Scored picks, best first (ties: row-major order)."""
+        order = torch.argsort(self.values, descending=True, stable=True).numpy()
+        return order[: int(self.scored.sum())]
+
+    def climb(self, neighbours) -> None:
+        """Score the best pick's neighbours until they are all scored: a local maximum."""
+        while True:
+            best = int(torch.argmax(self.values))  # the first maximum in row-major order
+            around = neighbours(np.array([best]))
+            if self.scored[around].all():
+                return
+            self.score(around)
 
 
 class PickPlacePolicy:
