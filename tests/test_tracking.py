@@ -144,6 +144,11 @@ def test_real_recording_matches_ground_truth():
         assert np.linalg.norm(np.array(step.pick) - truth["pick"]["pixel"]) * metres_per_px < 0.03
         assert still[step.observation_before] == "1" and still[step.observation_after] == "1"
         assert 0 < step.confidence <= 1
+    # the observation after an action is the latest settled frame before the hand comes back, so
+    # one still interval between two actions gives them the same frame
+    first, second = episode.steps
+    assert first.observation_after == first.after_interval[1] - 1 - TrackerConfig().observation_margin
+    assert first.observation_after == second.observation_before
 
 
 @pytest.mark.skipif(not (RECORDINGS / "episode_000").exists(), reason="shipped recordings missing")

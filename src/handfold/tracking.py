@@ -8,9 +8,11 @@ when it stays above `release_threshold` as long (hysteresis: a flicker in betwee
 pick is the midpoint of the two tips when the pinch closes and the place is the midpoint when it
 opens, as in the paper. The observation before an action is the last still frame (no hand, the image
 not changing) before the grasp, `observation_margin` frames from its end (an arm just outside
-MediaPipe's reach may already be moving at the border); the one after is taken `settle_frames`
-into the first still interval after the release, once the cloth has stopped settling (the paper's
-code waited for 30 still frames at 30 fps).
+MediaPipe's reach may already be moving at the border); the one after is the last frame of the first
+still interval after the release, as far from the release as the hand allows, `observation_margin`
+frames from its end: a settling cloth can twitch a few frames into a still interval (on a held-out
+recording the 5th frame of one was not truly still), and the paper's code waited for 30 still frames
+at 30 fps.
 
 Nothing here imports torch, and nothing reads a synthetic recording's ground truth.
 """
@@ -71,7 +73,6 @@ class TrackerConfig:
     still_difference: float = 1.5
     still_min_frames: int = 6
     observation_margin: int = 2
-    settle_frames: int = 5
     pick_offset: float = -0.062
     place_offset: float = -0.137
 
@@ -85,8 +86,8 @@ class TrackerConfig:
             raise ValueError(f"merge_gap must be >= 0, got {self.merge_gap}")
         if self.debounce < 1 or self.bridge_gap < 0 or self.still_min_frames < 1 or self.observation_margin < 0:
             raise ValueError("debounce and still_min_frames must be >= 1, bridge_gap and observation_margin >= 0")
-        if self.observation_margin >= self.still_min_frames or not 0 <= self.settle_frames < self.still_min_frames:
-            raise ValueError("observation_margin and settle_frames must lie in [0, still_min_frames)")
+        if not 0 <= self.observation_margin < self.still_min_frames:
+            raise ValueError("observation_margin must lie in [0, still_min_frames)")
 
     @property
     def thresholds(self) -> tuple[float, float]:
@@ -445,7 +446,7 @@ def extract_episode(track: HandTrack, config: TrackerConfig | None = None, recor
                           grasp_frame=int(ev.close), release_frame=int(ev.open),
                           pick_frame=int(close_f), place_frame=int(open_f),
                           observation_before=int(before[-1][1] - 1 - config.observation_margin) if before else None,
-                          observation_after=int(after[0][0] + config.settle_frames) if after else None,
+                          observation_after=int(after[0][1] - 1 - config.observation_margin) if after else None,
                           before_interval=list(before[-1]) if before else None,
                           after_interval=list(after[0]) if after else None,
                           confidence=round(confidence, 4)))
