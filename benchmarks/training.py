@@ -30,6 +30,7 @@ def main() -> None:
     parser.add_argument("--depth", type=int, default=3)
     parser.add_argument("--skips", action="store_true")
     parser.add_argument("--device", help="cpu or cuda (default: cuda when present)")
+    parser.add_argument("--precision", default="float32", choices=["float32", "bfloat16"])
     args = parser.parse_args()
 
     import torch
@@ -50,7 +51,8 @@ def main() -> None:
             stored = load_dataset(Path(work) / "ds")
         model = ModelConfig(width=args.width, depth=args.depth, skips=args.skips)
         total = args.warmup + args.steps
-        config = TrainConfig(model=model, steps=total + 1, validate_every=10**9, log_every=10**9)
+        config = TrainConfig(model=model, steps=total + 1, validate_every=10**9, log_every=10**9,
+                             precision=args.precision)
         device = pick_device(args.device)
         out = Path(work) / "bench.pt"
         train(stored, out, config, device=device, progress=False, stop_after=args.warmup)
@@ -64,7 +66,7 @@ def main() -> None:
     steps_per_s = args.steps / seconds
     print(json.dumps({
         "steps_per_s": steps_per_s, "samples_per_s": steps_per_s * config.batch_size,
-        "batch_size": config.batch_size, "steps": args.steps, "seconds": seconds,
+        "batch_size": config.batch_size, "steps": args.steps, "seconds": seconds, "precision": config.precision,
         "model": model.to_dict(), "parameters": count_parameters(build_model(model)),
         "train_samples": int(len(stored["train"]["pick"])), "device": str(device),
         "torch_threads": torch.get_num_threads(), "cores": os.cpu_count(),

@@ -4,6 +4,7 @@ import json
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -60,8 +61,23 @@ def test_resume_refuses_another_runs_checkpoint(tiny_dataset, tmp_path):
         train(tiny_dataset, tmp_path / "c.pt", replace(TINY, lr=1e-3), device="cpu", progress=False)
 
 
+def test_bfloat16_training_learns_and_repeats(tiny_dataset, tmp_path):
+    config = replace(TINY, steps=30, validate_every=30, lr=1e-3, precision="bfloat16")
+    one = train(tiny_dataset, tmp_path / "a.pt", config, device="cpu", progress=False)
+    two = train(tiny_dataset, tmp_path / "b.pt", config, device="cpu", progress=False)
+    float32 = train(tiny_dataset, tmp_path / "c.pt", replace(config, precision="float32"), device="cpu", progress=False)
+    losses = [r["loss"] for r in _log(run_paths(tmp_path / "a.pt")["log"]) if "loss" in r]
+    assert losses[-1] < losses[0] and np.isfinite(losses).all()
+    assert one["final_loss"] == two["final_loss"]  # deterministic with a seed
+    assert one["final_loss"] != float32["final_loss"]  # the autocast did run
+    model, _ = load_checkpoint(run_paths(tmp_path / "a.pt")["best"], architecture="picktoplace")
+    assert all(p.dtype == torch.float32 for p in model.parameters())
+
+
 def test_train_config_round_trips():
     assert TrainConfig.from_dict(json.loads(json.dumps(TINY.to_dict()))) == TINY
+    with pytest.raises(ValueError, match="precision"):
+        TrainConfig(precision="float16")
     with pytest.raises(ValueError, match="without negatives"):
         TrainConfig(model=ModelConfig(architecture="pickplace"))
     assert TrainConfig.for_model(ModelConfig(architecture="pickplace")).negative_ratio == 0.0

@@ -169,7 +169,8 @@ def _train(args: argparse.Namespace) -> int:
         options = {} if args.negatives is None else {"negative_ratio": args.negatives}
         config = TrainConfig.for_model(model, steps=args.steps, lr=args.lr, batch_size=args.batch_size,
                                        validate_every=args.validate_every,
-                                       validation_samples=args.validation_samples, seed=args.seed, **options)
+                                       validation_samples=args.validation_samples, seed=args.seed,
+                                       precision=args.precision, **options)
         summary = train(args.data, args.out, config, device=args.device, resume=not args.restart)
     except (DatasetError, CheckpointError, ValueError, OSError) as err:
         print(f"handfold train: {err}", file=sys.stderr)
@@ -316,6 +317,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="share of negative picks per batch (default 0.5 for picktoplace; 0 = the no-negatives "
                         "ablation; pickplace takes none)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--precision", default="float32", choices=["float32", "bfloat16"],
+                   help="bfloat16: forward pass under bfloat16 autocast, ~2x faster on CPUs with AMX")
     p.add_argument("--device", help="cpu or cuda (default: cuda when present)")
     p.add_argument("--restart", action="store_true", help="ignore CKPT.last.pt and start over")
     p.set_defaults(func=_train)
