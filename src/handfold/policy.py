@@ -167,9 +167,10 @@ class Policy:
     AVX512-BF16) runs 2x faster; the `verify_top` best screened picks are then re-scored in float32
     and the climb is repeated on float32 scores, so the returned pick is a float32-exact local
     maximum with its float32 place map. Picks scored only in the screen keep their bfloat16 scores
-    in `Decision.pick_scores` (about 0.01 off). "float32" screens in float32. Unscored picks are NaN
-    in `Decision.pick_scores`, so figures of the pick map over the whole cloth use the exhaustive
-    search. On another CPU "auto" may choose float32 and, rarely, another of near-tied picks.
+    in `Decision.pick_scores` (close, not exact: a trained net's logits moved by up to 0.7).
+    "float32" screens in float32. Unscored picks are NaN in `Decision.pick_scores`, so figures of
+    the pick map over the whole cloth use the exhaustive search. On another CPU "auto" may choose
+    float32 and, rarely, another of near-tied picks.
 
     `batch_size` picks go through the network at once; `channels_last` (default) halves the CPU
     time. Small batches (16-32) beat large ones on a 2-core CPU (the activations stay in cache;
