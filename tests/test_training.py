@@ -74,6 +74,16 @@ def test_bfloat16_training_learns_and_repeats(tiny_dataset, tmp_path):
     assert all(p.dtype == torch.float32 for p in model.parameters())
 
 
+def test_run_saved_before_precision_existed_resumes(tiny_dataset, tmp_path):
+    train(tiny_dataset, tmp_path / "old.pt", TINY, device="cpu", progress=False, stop_after=3)
+    last = run_paths(tmp_path / "old.pt")["last"]
+    state = torch.load(last, weights_only=True)
+    del state["train_config"]["precision"]  # as the shipped runs were saved
+    torch.save(state, last)
+    resumed = train(tiny_dataset, tmp_path / "old.pt", TINY, device="cpu", progress=False)
+    assert resumed["steps"] == TINY.steps
+
+
 def test_train_config_round_trips():
     assert TrainConfig.from_dict(json.loads(json.dumps(TINY.to_dict()))) == TINY
     with pytest.raises(ValueError, match="precision"):

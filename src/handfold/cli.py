@@ -318,7 +318,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "ablation; pickplace takes none)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--precision", default="float32", choices=["float32", "bfloat16"],
-                   help="bfloat16: forward pass under bfloat16 autocast, ~2x faster on CPUs with AMX")
+                   help="bfloat16: forward pass under bfloat16 autocast, ~1.5x faster on CPUs with AMX")
     p.add_argument("--device", help="cpu or cuda (default: cuda when present)")
     p.add_argument("--restart", action="store_true", help="ignore CKPT.last.pt and start over")
     p.set_defaults(func=_train)

@@ -64,7 +64,8 @@ class TrainConfig:
     log_every: int = 10
     seed: int = 0
     #: "bfloat16" runs the forward pass under bfloat16 autocast (the loss and the weights stay float32):
-    #: 1.9x the steps/s on a CPU with AMX (width 8, batch 16, measured); validation is float32 either way
+    #: 1.5x the steps/s on a CPU with AMX (benchmarks/training.py, width 8, batch 16); validation is
+    #: float32 either way
     precision: str = "float32"
 
     def __post_init__(self) -> None:
@@ -158,6 +159,15 @@ def validation_error(policy, stored: StoredDataset, samples: int = 0, stride: in
             "val_samples": int(len(index))}
 
 
+def _saved_config(saved) -> "TrainConfig | None":
+    """A checkpoint's training config, compared as a config: a run saved before a field existed
+    resumes under that field's default. None if it is not a readable config."""
+    try:
+        return TrainConfig.from_dict(saved) if isinstance(saved, dict) else None
+    except (TypeError, ValueError):
+        return None
+
+
 def _trim_log(path: Path, step: int) -> None:
     """Keep only log lines up to `step` (what the resumed-from checkpoint had seen)."""
     if not path.exists():
@@ -196,7 +206,7 @@ def train(data: str | Path | StoredDataset, out: str | Path, config: TrainConfig
     data_hash = stored.manifest.get("content_sha256")
     if resume and paths["last"].exists():
         state = read_checkpoint(paths["last"], map_location=device)
-        if state.get("train_config") != config.to_dict() or state.get("data_sha256") != data_hash:
+        if _saved_config(state.get("train_config")) != config or state.get("data_sha256") != data_hash:
             raise CheckpointError(f"{paths['last']} belongs to another run (config or dataset differ); "
                                   f"delete it or pass resume=False")
         model.load_state_dict(state["state_dict"])
