@@ -49,14 +49,19 @@ def test_decision_covers_every_mask_pixel():
     assert d.place_map.shape == (64, 64) and d.place_map.max() == pytest.approx(d.score)
 
 
-@pytest.mark.parametrize("seed", [0, 1, 4])
-def test_coarse_to_fine_returns_an_exactly_scored_local_maximum(seed):
+def _box_problem(seed: int):
+    """A random network, a 30x32 box of cloth with random depth, and the exhaustive decision on it."""
     model = _random_model(seed)
     rng = np.random.default_rng(seed)
     mask = np.zeros((64, 64), bool)
     mask[14:44, 18:50] = True
     depth = (rng.random((64, 64)) * 0.4 * mask).astype(np.float32)
-    exact = Policy(model, search="exhaustive").decide(depth, mask)
+    return model, depth, mask, Policy(model, search="exhaustive").decide(depth, mask)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 4])
+def test_coarse_to_fine_returns_an_exactly_scored_local_maximum(seed):
+    model, depth, mask, exact = _box_problem(seed)
     fast = Policy(model, batch_size=16, refine_top=4, screen="float32").decide(depth, mask)
     x, y = fast.pick
     scored = np.isfinite(fast.pick_scores)
@@ -76,12 +81,7 @@ def test_coarse_to_fine_returns_an_exactly_scored_local_maximum(seed):
 def test_bfloat16_screening_returns_an_exact_float32_local_maximum(seed):
     """Screened in bfloat16, the search still returns a pick whose score, place and place map are
     float32-exact, and that no full-resolution neighbour beats in float32."""
-    model = _random_model(seed)
-    rng = np.random.default_rng(seed)
-    mask = np.zeros((64, 64), bool)
-    mask[14:44, 18:50] = True
-    depth = (rng.random((64, 64)) * 0.4 * mask).astype(np.float32)
-    exact = Policy(model, search="exhaustive").decide(depth, mask)
+    model, depth, mask, exact = _box_problem(seed)
     policy = Policy(model, batch_size=16, refine_top=4, screen="bfloat16", verify_top=4)
     assert policy.screen == "bfloat16"
     fast = policy.decide(depth, mask)
