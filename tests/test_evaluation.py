@@ -172,6 +172,17 @@ def test_protocol_json_round_trip_and_figures(tmp_path):
     plt.close("all")
 
 
+def test_protocol_runs_per_task():
+    results = evaluate_protocol(["random"], ["full", "smooth"], runs={"full": 1, "smooth": 2}, configurations=[0],
+                                steps=1, workers=1, progress=False)
+    assert [len(results[t]["random"].records) for t in ("full", "smooth")] == [1, 2]
+    assert results["smooth"]["random"].runs == 2
+    with pytest.raises(ValueError, match="each task"):
+        evaluate_protocol(["random"], ["full", "smooth"], runs={"full": 1}, steps=1, workers=1, progress=False)
+    with pytest.raises(ValueError, match="each task"):
+        evaluate_protocol(["random"], ["smooth"], runs={"smooth": 1, "folded": 1}, steps=1, workers=1, progress=False)
+
+
 # ------------------------------------------------------------------- CLI
 def test_cli_writes_the_documented_json(tmp_path, capsys):
     from handfold.cli import main

@@ -798,7 +798,8 @@ output_dir = "../outputs"
 methods = ["human", "picktoplace", "pickplace", "random"]
 tasks = ["full", "smooth"]
 configurations = [0, 1, 2]  # the full task's initial configurations (the paper: three)
-runs = 5                    # runs per configuration (the paper: 5); more narrows the intervals
+runs = 5                    # full task: runs per configuration (the paper: 5); more narrows the intervals
+smooth_runs = 30            # smooth task: runs of its one configuration (the paper: 5; see section 1)
 steps = 15                  # actions per episode (the paper: 15)
 workers = 2                 # episodes run in parallel processes
 seed = 0
@@ -838,7 +839,10 @@ print("methods:", [METHOD_LABELS[m] for m in methods], "| checkpoints:", checkpo
 **Tasks** (the paper's "Tasks"). *Full*: start from one of three fixed crumpled configurations;
 before each run a person re-creates it approximately, which here is a small random shift and turn
 of the same crumpled cloth (`handfold.world.evaluation_configuration`); 5 runs each, 15 steps.
-*Smooth initial*: start from a flat cloth (5 runs), to see folding on its own.
+*Smooth initial*: start from a flat cloth, to see folding on its own. The paper ran it 5 times; we
+run it `smooth_runs` = 30 times by default. Five runs cannot tell a method that folds half the time
+from one that never does: 0/5 has the 95% interval [0, 0.43]. (Measured on the shipped PickToPlace
+checkpoint: its first 5 smooth runs all failed, yet 13 of its first 30 succeeded.)
 
 **An episode**: measure the start; then 15 times observe (the camera frame through the same
 observation function as the dataset: workspace crop, IR mask, height above the table, 64x64),
@@ -879,8 +883,9 @@ first). From the shell, one method and task at a time:
 """),
     ("code", """
 started = time.perf_counter()
-results = evaluate_protocol(methods, tasks, runs=runs, configurations=configurations, steps=steps, seed=seed,
-                            checkpoints=checkpoints_used, workers=workers, keep_images=True)
+task_runs = {"full": runs, "smooth": smooth_runs}
+results = evaluate_protocol(methods, tasks, runs={t: task_runs[t] for t in tasks}, configurations=configurations,
+                            steps=steps, seed=seed, checkpoints=checkpoints_used, workers=workers, keep_images=True)
 wall = time.perf_counter() - started
 episodes = sum(len(e.records) for by_method in results.values() for e in by_method.values())
 print(f"{episodes} episodes in {wall:.0f} s with {workers} workers")
@@ -1011,6 +1016,7 @@ for task in results:
     ("code", """
 summary = protocol_document(results, {
     "parameters": {"methods": methods, "tasks": tasks, "configurations": configurations, "runs": runs,
+                   "smooth_runs": smooth_runs,
                    "steps": steps, "workers": workers, "seed": seed, "checkpoints": checkpoints_used},
     "wall_s": wall, "paper": PAPER_RESULTS, "first_fold_iou": fold_summary,
     "verdicts": {task: verdict(task) for task in results}})

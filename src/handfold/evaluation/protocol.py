@@ -37,7 +37,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterator, Sequence
+from typing import Iterator, Mapping, Sequence
 
 import numpy as np
 
@@ -429,12 +429,15 @@ def episode_specs(method: str, task: str, runs: int = DEFAULT_RUNS, configuratio
             for c in configurations for r in range(runs)]
 
 
-def evaluate_protocol(methods: Sequence[str] = METHODS, tasks: Sequence[str] = tuple(TASKS), runs: int = DEFAULT_RUNS,
+def evaluate_protocol(methods: Sequence[str] = METHODS, tasks: Sequence[str] = tuple(TASKS),
+                      runs: int | Mapping[str, int] = DEFAULT_RUNS,
                       configurations: Sequence[int] | None = None, steps: int = DEFAULT_STEPS, seed: int = 0,
                       checkpoints: dict[str, str | Path] | None = None, workers: int | None = None,
                       progress: bool = True, keep_images: bool = False) -> dict[str, dict[str, Evaluation]]:
     """Every method on every task, all episodes in one pool of workers; task -> method -> Evaluation.
 
+    `runs`: runs per initial configuration, one number for every task or a task -> runs mapping
+    (the smooth task has a single configuration, so it needs more runs for the same interval).
     `configurations` restricts the full task's configurations (the smooth task has only 0);
     `checkpoints` maps learned methods to checkpoint files (default: the shipped ones in
     data/checkpoints/). Checkpoints are checked before any episode starts.
@@ -443,6 +446,14 @@ def evaluate_protocol(methods: Sequence[str] = METHODS, tasks: Sequence[str] = t
     tasks = [check_task(t) for t in tasks]
     if not methods or not tasks:
         raise ValueError("give at least one method and one task")
+    if isinstance(runs, Mapping):
+        missing = [t for t in tasks if t not in runs]
+        if missing or set(runs) - set(TASKS):
+            raise ValueError(f"runs must give a number for each task run ({', '.join(tasks)}) and name no "
+                             f"other task; got {dict(runs)}")
+        runs_of = {t: runs[t] for t in tasks}
+    else:
+        runs_of = {t: runs for t in tasks}
     checkpoints = dict(checkpoints or {})
     unknown = set(checkpoints) - set(METHODS)
     if unknown:
@@ -455,7 +466,7 @@ def evaluate_protocol(methods: Sequence[str] = METHODS, tasks: Sequence[str] = t
         if configurations is not None and task == "full":
             configs = tuple(configurations)
         for method in methods:
-            specs = episode_specs(method, task, runs, configs, steps, seed, absolute[method], keep_images)
+            specs = episode_specs(method, task, runs_of[task], configs, steps, seed, absolute[method], keep_images)
             plan.append((task, method, configs, specs))
     started = time.perf_counter()
     records = run_episodes([s for *_, specs in plan for s in specs], workers, progress)
@@ -465,7 +476,7 @@ def evaluate_protocol(methods: Sequence[str] = METHODS, tasks: Sequence[str] = t
     for task, method, configs, specs in plan:
         mine = records[position:position + len(specs)]
         position += len(specs)
-        out[task][method] = Evaluation(method, task, mine, runs, configs, steps, seed, resolved[method],
+        out[task][method] = Evaluation(method, task, mine, runs_of[task], configs, steps, seed, resolved[method],
                                        _sha256(resolved[method]) if resolved[method] else None, wall)
     return out
 
