@@ -36,3 +36,37 @@ def test_notebook_runs_headless(path, tmp_path):
     papermill.execute_notebook(str(path), str(tmp_path / path.name), parameters=params,
                                kernel_name="python3", cwd=str(path.parent), progress_bar=False)
     assert any(tmp_path.glob("*.json")), "the notebook should write its documented output file"
+
+
+def _one_cell_course(folder: Path, name: str, parameters: str, body: str) -> Path:
+    """A notebooks folder holding one numbered notebook: a parameters cell and one code cell."""
+    nbformat = pytest.importorskip("nbformat")
+    folder.mkdir()
+    nb = nbformat.v4.new_notebook(metadata={"kernelspec": {"name": "python3", "display_name": "Python 3",
+                                                           "language": "python"}})
+    nb.cells = [nbformat.v4.new_code_cell(parameters, metadata={"tags": ["parameters"]}),
+                nbformat.v4.new_code_cell(body)]
+    nbformat.write(nb, folder / name)
+    return folder
+
+
+@pytest.mark.notebooks
+def test_course_stops_a_cell_that_runs_past_its_timeout(tmp_path):
+    from handfold.cli import main
+
+    folder = _one_cell_course(tmp_path / "notebooks", "01_slow.ipynb", "output_dir = '.'",
+                              "import time\ntime.sleep(60)")
+    with pytest.raises(Exception, match="(?i)timed out|timeout"):
+        main(["course", "--notebooks", str(folder), "--out", str(tmp_path / "out"), "--cell-timeout", "3"])
+
+
+@pytest.mark.notebooks
+def test_course_writes_the_notebooks_files_into_its_out_folder(tmp_path, monkeypatch):
+    from handfold.cli import main
+
+    folder = _one_cell_course(tmp_path / "notebooks", "01_writes.ipynb", "output_dir = '../outputs'",
+                              "from pathlib import Path\n(Path(output_dir) / 'made.json').write_text('{}')")
+    monkeypatch.chdir(tmp_path)
+    assert main(["course", "--notebooks", "notebooks", "--out", "results"]) == 0
+    assert (tmp_path / "results" / "made.json").exists() and (tmp_path / "results" / "01_writes.ipynb").exists()
+    assert not (folder / "results").exists()

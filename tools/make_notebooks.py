@@ -841,8 +841,8 @@ before each run a person re-creates it approximately, which here is a small rand
 of the same crumpled cloth (`handfold.world.evaluation_configuration`); 5 runs each, 15 steps.
 *Smooth initial*: start from a flat cloth, to see folding on its own. The paper ran it 5 times; we
 run it `smooth_runs` = 30 times by default. Five runs cannot tell a method that folds half the time
-from one that never does: 0/5 has the 95% interval [0, 0.43]. (Measured on the shipped PickToPlace
-checkpoint: its first 5 smooth runs all failed, yet 13 of its first 30 succeeded.)
+from one that never does: 0/5 has the 95% interval [0, 0.43]. Section 4 shows what the paper's first
+5 runs alone would have said.
 
 **An episode**: measure the start; then 15 times observe (the camera frame through the same
 observation function as the dataset: workspace crop, IR mask, height above the table, 64x64),
@@ -914,6 +914,17 @@ The paper reports success and IoU only here (a smooth start has coverage ~1 alre
     ("code", """
 if "smooth" in results:
     display(Markdown(format_table(table_rows(results["smooth"], "smooth"), isc=False)))
+"""),
+    ("md", """
+What the paper's 5 runs would have reported: each method's successes in runs 0-4 against all runs.
+A 5-run count can sit far from the rate that more runs reveal.
+"""),
+    ("code", """
+if "smooth" in results:
+    for method, e in results["smooth"].items():
+        first = [r for r in e.records if r.run < 5]
+        print(f"{METHOD_LABELS[method]:12s} runs 0-4: {sum(r.success for r in first)}/{len(first)}   "
+              f"all {len(e.records)} runs: {e.successes}/{len(e.records)} ({e.success_rate:.2f})")
 """),
     ("md", """
 ## 5. Metrics over an episode

@@ -41,8 +41,11 @@ def _course(args: argparse.Namespace) -> int:
     for nb in notebooks:
         start = time.time()
         print(f"[course] running {nb.name} ...", flush=True)
+        # a cell that never answers (seen once: an idle kernel and a client still waiting) fails
+        # after cell_timeout seconds instead of hanging the whole run
         papermill.execute_notebook(str(nb), str(out / nb.name), kernel_name="python3",
-                                   parameters={"output_dir": str(out)}, cwd=str(nb.parent), progress_bar=False)
+                                   parameters={"output_dir": str(out.resolve())}, cwd=str(nb.parent),
+                                   progress_bar=False, execution_timeout=args.cell_timeout or None)
         print(f"[course] {nb.name} done in {time.time() - start:.0f} s -> {out / nb.name}", flush=True)
     return 0
 
@@ -266,6 +269,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("course", help="run the course notebooks headless, in order")
     p.add_argument("--notebooks", default="notebooks", help="folder holding the numbered notebooks")
     p.add_argument("--out", default="outputs", help="folder for the executed notebooks and their files")
+    p.add_argument("--cell-timeout", type=float, default=3600.0,
+                   help="seconds a notebook cell may run before the course stops with an error (0: no limit)")
     p.set_defaults(func=_course)
     p = sub.add_parser("demonstrate", help="run the scripted demonstrator from a crumpled cloth")
     p.add_argument("--seed", type=int, default=0)
