@@ -105,7 +105,8 @@ def main() -> None:
     agree, scored_share = _agreement(policy, args.dataset, args.agreement_samples)
     print(json.dumps({
         "mask_pixels": int(flat.mask.sum()), "decision_s_median": decision_s, "search": policy.search,
-        "screen": policy.screen, "verify_top": policy.verify_top, "refine_top": policy.refine_top, "edge_band": policy.edge_band,
+        "screen": policy.screen, "verify_top": policy.verify_top, "refine_top": policy.refine_top,
+        "edge_band": policy.edge_band,
         "exhaustive_s_median": exhaustive_s, "naive_s_median": naive_s,
         "naive": "one pick at a time through the whole network",
         "speedup": naive_s / decision_s, "agreement": float(np.mean(agree)), "agreement_observations": len(agree),

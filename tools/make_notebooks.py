@@ -883,8 +883,7 @@ first). From the shell, one method and task at a time:
 """),
     ("code", """
 started = time.perf_counter()
-task_runs = {"full": runs, "smooth": smooth_runs}
-results = evaluate_protocol(methods, tasks, runs={t: task_runs[t] for t in tasks}, configurations=configurations,
+results = evaluate_protocol(methods, tasks, runs={"full": runs, "smooth": smooth_runs}, configurations=configurations,
                             steps=steps, seed=seed, checkpoints=checkpoints_used, workers=workers, keep_images=True)
 wall = time.perf_counter() - started
 episodes = sum(len(e.records) for by_method in results.values() for e in by_method.values())

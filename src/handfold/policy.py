@@ -225,11 +225,8 @@ class Policy:
             x = torch.cat([obs.expand(len(chunk), -1, -1, -1), maps.to(self.device)], dim=1)
             if self.channels_last:
                 x = x.contiguous(memory_format=torch.channels_last)
-            if bfloat16:
-                with torch.autocast(self.device.type, dtype=torch.bfloat16):
-                    logits = self.model.body(x)[:, 0].float()
-            else:
-                logits = self.model.body(x)[:, 0]  # (n, H, W): the network on its 2-channel input
+            with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=bfloat16):
+                logits = self.model.body(x)[:, 0].float()  # (n, H, W): the network on its 2-channel input
             top = logits.flatten(1).amax(dim=1)
             parts.append(top)
             j = int(torch.argmax(top))
