@@ -76,3 +76,47 @@ def test_demonstrator_smooths_and_folds_a_crumpled_cloth_without_touching_the_wo
     assert phases[-2:] == ["fold1", "fold2"] and len(phases) <= 15
     assert max(m.coverage for m in history) >= 0.95
     assert episode_success(history)[1]
+
+
+def test_preview_and_measure_take_a_cloth_other_than_the_worlds(world_factory):
+    from handfold.world import WIDE_GRASP
+
+    world = world_factory(5)
+    flat = world.sim.flat_state((0.0, 0.0), 0.3)
+    world.set_state(flat)
+    a, _, c, _ = world.topology.corners()
+    folded = world.preview(flat.positions[a, :2], flat.positions[c, :2], WIDE_GRASP)
+    assert np.array_equal(world.state.positions, flat.positions)
+    # two actions ahead: the second preview starts from the first one's cloth, not the world's
+    again = world.preview(folded.positions[c, :2], flat.positions[a, :2], WIDE_GRASP, state=folded)
+    assert not np.allclose(again.positions, folded.positions)
+    assert np.array_equal(world.state.positions, flat.positions)
+    seen = world.measure(state=folded)
+    assert seen.coverage == pytest.approx(0.5, abs=0.12)
+    world.set_state(folded)
+    assert world.measure() == seen
+
+
+def test_demonstrator_folds_an_imperfect_cloth_from_its_best_corner(world_factory):
+    # a flat cloth with one corner flap folded over: coverage under the smooth threshold, and only
+    # two actions left, so the demonstrator must fold now and choose the corner to start from
+    world = world_factory(6)
+    world.set_state(world.sim.flat_state((0.0, 0.0), 0.5))
+    pos = world.state.positions
+    corner = pos[world.topology.corners()[0], :2]
+    towards = pos[:, :2].mean(axis=0) - corner
+    world.pick_and_place(corner, corner + 0.1 * towards / np.linalg.norm(towards))
+    demo = ScriptedDemonstrator(world, seed=6, max_actions=2)
+    assert demo.coverage(world.state) < demo.smooth_coverage
+    first = demo.next_action()
+    assert first.phase == "fold1" and demo._planned_fold2 is not None
+    planned_cloth, planned_second = demo._planned_fold2
+    # the plan is what the world then does: the first fold lands as previewed, the second is replayed
+    world.pick_and_place(first.pick, first.place, first.grasp_width)
+    assert np.array_equal(world.state.positions, planned_cloth)
+    demo.actions_taken, demo.phase = 1, "fold2"
+    assert demo.next_action() is planned_second
+    history = [world.measure()]
+    world.pick_and_place(planned_second.pick, planned_second.place, planned_second.grasp_width)
+    history.append(world.measure())
+    assert history[-1].folded and history[-1].iou >= 0.8

@@ -15,8 +15,10 @@ ends together) into the small triangle, within 15 actions.
   the opposite one (aiming also at where that corner belongs in the fitted square, in case it is
   curled), then lay one of the two remaining ends on the other, trying both, with a wide all-layer
   grasp. Each fold tries place points near the ideal one on a copy of the cloth and keeps the one
-  whose silhouette best matches the ideal (the big triangle, then the small goal triangle), as a
-  person adjusts a fold by eye.
+  whose silhouette best matches the ideal (the big triangle; then, as the camera sees it, the small
+  goal triangle with both corner pairs together), as a person adjusts a fold by eye. A smooth
+  cloth is folded from a random corner; an imperfect one (smoothing ran out of actions or stalled)
+  from the corner whose double fold, previewed, comes out best.
 
 Which corner, which candidate and small grasp offsets are drawn from a seeded generator, so the
 demonstrations vary like a human's but repeat exactly for a seed.
@@ -36,6 +38,9 @@ from .physics import ClothState
 from .world import ClothWorld
 
 SMOOTH_COVERAGE = 0.975
+#: Place points a fold tries around the ideal one: insets towards the source corner and sideways
+#: offsets (metres).
+FOLD_PLACES = ((0.0, 0.01, 0.02, 0.03, 0.04), (-0.01, 0.0, 0.01))
 
 
 @dataclass(frozen=True)
@@ -181,6 +186,8 @@ class ScriptedDemonstrator:
         self.actions_taken = 0
         self.phase = "smooth"
         self._fold_pair: tuple[int, int] | None = None
+        #: the second fold planned with the first: (cloth the first should leave, action)
+        self._planned_fold2: tuple[np.ndarray, Action] | None = None
         w, l = world.config.cloth.width / 2, world.config.cloth.length / 2
         square = np.array([[-w, -l], [w, -l], [w, l], [-w, l]])
         #: the ideal silhouette after the first fold (the big triangle)
@@ -294,46 +301,84 @@ class ScriptedDemonstrator:
         return best, best_cov
 
     def _fold_action(self, state: ClothState) -> Action:
-        pos = state.positions
+        if self.phase == "fold1":
+            return self._first_fold(state)
+        planned = self._planned_fold2
+        if planned is not None and np.array_equal(planned[0], state.positions):
+            return planned[1]
+        b, d = self._fold_pair
+        # either remaining end may go onto the other: a person takes whichever lies better
+        pairs = [(b, d), (d, b)] if self.rng.random() < 0.5 else [(d, b), (b, d)]
+        return self._best_fold(state, "fold2", pairs)[0]
+
+    def _first_fold(self, state: ClothState) -> Action:
+        """The first fold: from a random corner of a smooth cloth, from the best corner of an imperfect one.
+
+        A cloth left at 80-93% coverage (a corner tucked under, a curled edge: smoothing ran out of
+        actions or stalled) folds well from some corners and badly from others, as the defect ends
+        up inside the triangle or on its outline. A person then looks for the corner to start from;
+        here each corner's best first fold is followed by its best second fold on a copy of the
+        cloth, and the corner whose double fold matches the goal best is taken. Its second fold is
+        kept and replayed when the cloth lands as previewed.
+        """
         c = self._corners
-        if self.phase == "fold1":
+        if self.coverage(state) >= self.smooth_coverage:
             start = int(self.rng.integers(4))
-            pairs = [(c[start], c[(start + 2) % 4])]
             self._fold_pair = (c[(start + 1) % 4], c[(start + 3) % 4])
-            widths = self.fold1_widths
-        else:
-            b, d = self._fold_pair
-            # either remaining end may go onto the other: a person takes whichever lies better
-            pairs = [(b, d), (d, b)] if self.rng.random() < 0.5 else [(d, b), (b, d)]
-            widths = (WIDE_GRASP,)
-        half = self.world.config.table.half - 0.005
-        best, best_err = None, math.inf
-        flat = None
-        if self.phase == "fold1":
-            cfg = self.world.config
+            return self._best_fold(state, "fold1", [(c[start], c[(start + 2) % 4])])[0]
+        best = None
+        for start in self.rng.permutation(4):
+            rest = (c[(start + 1) % 4], c[(start + 3) % 4])
+            first, after, _ = self._best_fold(state, "fold1", [(c[start], c[(start + 2) % 4])])
+            order = [rest, rest[::-1]] if self.rng.random() < 0.5 else [rest[::-1], rest]
+            second, _, score = self._best_fold(after, "fold2", order)
+            if best is None or score > best[0]:
+                best = (score, first, rest, after, second)
+        _, first, self._fold_pair, after, second = best
+        self._planned_fold2 = (after.positions.copy(), second)
+        return first
+
+    def _best_fold(self, state: ClothState, phase: str,
+                   pairs: list[tuple[int, int]]) -> tuple[Action, ClothState, float]:
+        """Best fold laying a source corner on its target, for (source, target) corner `pairs`.
+
+        Place points near the ideal one (`FOLD_PLACES`) are tried on a copy of `state` and judged by
+        eye, as the metric judges: the silhouette against the ideal one (the big triangle after the
+        first fold; after the second, the goal triangle as the camera sees it, which must also bring
+        both corner pairs together). Returns the action, the cloth it leads to and its score.
+        """
+        pos = state.positions
+        cfg = self.world.config
+        half = cfg.table.half - 0.005
+        if phase == "fold1":
+            widths, goal = self.fold1_widths, self._half_goal
             topo = self.world.topology
             flat = fit_base(topo.rest_xy, topo.grid_shape, pos, self.world.faces,
                             self.world.sim.radius + 0.5 * cfg.cloth.thickness, cfg.table.half - 0.01)
+        else:
+            widths, goal, flat = (WIDE_GRASP,), self.world.goal, None
         aims = []
         for source, target in pairs:
             aims.append((source, pos[target, :2]))
             if flat is not None and np.linalg.norm(flat[target] - pos[target, :2]) > 0.004:
                 # also aim at where the opposite corner belongs, in case it is tucked or curled
                 aims.append((source, flat[target]))
+        best: tuple = (None, None, -math.inf)
         for source, dst in aims:
             src = pos[source, :2]
             direction = (src - dst) / np.linalg.norm(src - dst)
             lateral = np.array([-direction[1], direction[0]])
             for width in widths:
-                for inset in (0.0, 0.01, 0.02, 0.03, 0.04):
-                    for side in (-0.01, 0.0, 0.01):
-                        place = np.clip(dst + inset * direction + side * lateral, -half, half)
-                        action = Action(src.copy(), place, width, self.phase)
-                        after = self._simulate(action)
-                        # judged by eye, as the metric judges: the silhouette against the ideal one
-                        goal = self._half_goal if self.phase == "fold1" else self.world.goal
-                        mask = top_down_mask(after.positions, self.world.faces)
-                        err = -best_iou(mask, goal, 0.0025).iou
-                        if err < best_err:
-                            best, best_err = action, err
+                for inset in FOLD_PLACES[0]:
+                    for offset in FOLD_PLACES[1]:
+                        place = np.clip(dst + inset * direction + offset * lateral, -half, half)
+                        action = Action(src.copy(), place, width, phase)
+                        after = self.world.preview(action.pick, action.place, width, state)
+                        if phase == "fold1":
+                            score = best_iou(top_down_mask(after.positions, self.world.faces), goal, 0.0025).iou
+                        else:
+                            seen = self.world.measure(state=after)
+                            score = seen.iou - (0.0 if seen.folded else 1.0)
+                        if score > best[2]:
+                            best = (action, after, score)
         return best

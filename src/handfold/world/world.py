@@ -80,15 +80,19 @@ class ClothWorld:
         crop = self.camera.crop(cloth_mask(frame.ir)).astype(np.float32)
         return cv2.resize(crop, (METRIC_SIZE, METRIC_SIZE), interpolation=cv2.INTER_AREA) > 0.5
 
-    def measure(self, frame: Frame | None = None) -> Metrics:
+    def measure(self, frame: Frame | None = None, state: ClothState | None = None) -> Metrics:
         """Coverage and best-alignment IoU of the cloth mask seen in `frame` (default: a noise-free
-        render now), and whether the current cloth is folded (from its state, as a judge would see)."""
-        mask = self.metric_mask(frame if frame is not None else self.render(noise=False))
+        render now), and whether the cloth is folded (from its state, as a judge would see).
+
+        With `state` (and no frame), a cloth other than the world's, such as a preview, is measured.
+        """
+        state = self.state if state is None else state
+        mask = self.metric_mask(frame if frame is not None else self._render(state, None))
         cloth = self.config.cloth
         return Metrics(
             coverage=metrics.coverage(mask, self._flat_pixels),
             iou=metrics.best_iou(mask, self.goal, self.metric_pixel_size).iou,
-            folded=metrics.corners_met(self.state.positions, self.topology.corners(), min(cloth.width, cloth.length)),
+            folded=metrics.corners_met(state.positions, self.topology.corners(), min(cloth.width, cloth.length)),
         )
 
     # --------------------------------------------------------------- acting
@@ -126,11 +130,11 @@ class ClothWorld:
             raise ValueError(f"grasp_width must be in (0, 0.1] metres, got {grasp_width!r}")
         return pick, place
 
-    def _simulate(self, pick_xy, place_xy, grasp_width: float,
-                  record_every: int | None) -> tuple[ClothState, ActionResult]:
-        """Run one action on a copy of the cloth; the world itself is not touched."""
+    def _simulate(self, pick_xy, place_xy, grasp_width: float, record_every: int | None,
+                  state: ClothState | None = None) -> tuple[ClothState, ActionResult]:
+        """Run one action on a copy of the cloth (or of `state`); the world itself is not touched."""
         pick, place = self._checked_action(pick_xy, place_xy, grasp_width)
-        trial = self.state.copy()
+        trial = (self.state if state is None else state).copy()
         result = pick_and_place(self.sim, trial, pick, place, grasp_width, record_every)
         self.keep_on_table(trial)
         return trial, result
@@ -145,9 +149,13 @@ class ClothWorld:
         self.state, result = self._simulate(pick_xy, place_xy, grasp_width, record_every)
         return result
 
-    def preview(self, pick_xy, place_xy, grasp_width: float = NARROW_GRASP) -> ClothState:
-        """The cloth state this pick-and-place would lead to, leaving the world unchanged."""
-        return self._simulate(pick_xy, place_xy, grasp_width, None)[0]
+    def preview(self, pick_xy, place_xy, grasp_width: float = NARROW_GRASP,
+                state: ClothState | None = None) -> ClothState:
+        """The cloth state this pick-and-place would lead to, leaving the world unchanged.
+
+        From the world's cloth, or from `state` to look two actions ahead.
+        """
+        return self._simulate(pick_xy, place_xy, grasp_width, None, state)[0]
 
     def pick_and_place_pixels(self, pick_uv, place_uv, grasp_width: float = NARROW_GRASP,
                               record_every: int | None = None) -> ActionResult:
