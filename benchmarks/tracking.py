@@ -151,6 +151,7 @@ def main() -> int:
     parser.add_argument("--model-complexity", type=int, help="override MediaPipe's model complexity")
     parser.add_argument("--pick-offset", type=float, help="override the pick offset (hand sizes)")
     parser.add_argument("--place-offset", type=float, help="override the place offset (hand sizes)")
+    parser.add_argument("--no-mirror", action="store_true", help="read each frame once, not also mirrored")
     args = parser.parse_args()
 
     from handfold.tracking import TrackerConfig
@@ -158,7 +159,7 @@ def main() -> int:
     config = TrackerConfig()
     overrides = {"grasp_threshold": args.grasp, "release_threshold": args.release,
                  "model_complexity": args.model_complexity, "pick_offset": args.pick_offset,
-                 "place_offset": args.place_offset}
+                 "place_offset": args.place_offset, "mirror": False if args.no_mirror else None}
     config = replace(config, **{k: v for k, v in overrides.items() if v is not None})
     shipped = sorted(p for p in Path(args.recordings).glob("episode_*") if (p / "recording.json").exists())
     index = Path(args.recordings) / "index.json"
@@ -197,6 +198,7 @@ def main() -> int:
            **{group: summarise(results[group]) if results[group] else None for group in results},
            "pick_offset": config.pick_offset, "place_offset": config.place_offset, "offsets_fitted": fitted,
            "thresholds": list(config.thresholds), "model_complexity": config.model_complexity,
+           "mirror": config.mirror,
            "match_interval_iou": args.overlap}
     print(json.dumps(out))
     return 0

@@ -120,3 +120,64 @@ def test_demonstrator_folds_an_imperfect_cloth_from_its_best_corner(world_factor
     world.pick_and_place(planned_second.pick, planned_second.place, planned_second.grasp_width)
     history.append(world.measure())
     assert history[-1].folded and history[-1].iou >= 0.8
+
+
+def _tuck_under(world, depth: float):
+    """A flat cloth with its (-x, -y) corner region folded under it, `depth` metres deep."""
+    flat = world.sim.flat_state((0.0, 0.0), 0.3)
+    topo = world.topology
+    pos = flat.positions.copy()
+    corner = pos[topo.corners()[0], :2]
+    centre = pos[:, :2].mean(axis=0)
+    normal = (centre - corner) / np.linalg.norm(centre - corner)
+    crease = corner + normal * depth
+    flap = (pos[:, :2] - crease) @ normal < 0
+    side = (pos[flap, :2] - crease) @ normal
+    pos[flap, :2] -= 2 * side[:, None] * normal
+    # the flap lies on the table, the other side up; the cloth above it rests one layer higher
+    over = ~flap & ((pos[:, :2] - crease) @ normal < depth + 0.005)
+    pos[over, 2] += world.config.cloth.thickness
+    return flat, pos, flap, crease, normal
+
+
+def test_flat_fits_finds_the_square_of_a_flap_lying_under_the_cloth(world_factory):
+    from handfold.world.demonstrator import flat_fits
+
+    world = world_factory(7)
+    flat, pos, flap, crease, normal = _tuck_under(world, 0.05)
+    topo, cfg = world.topology, world.config
+    fits = flat_fits(topo.rest_xy, topo.grid_shape, pos, world.faces,
+                     world.sim.radius + 0.5 * cfg.cloth.thickness, cfg.table.half - 0.01)
+    assert len(fits) == 2 and fits[0][0] > fits[1][0] >= 12
+    # the largest patch keeps the square where it lies; the flap's is the cloth laid back across
+    # the crease (the other side up), shifted back onto the table
+    assert np.abs(fits[0][1] - flat.positions[:, :2]).max() < 1e-6
+    side = (flat.positions[:, :2] - crease) @ normal
+    across = flat.positions[:, :2] - 2 * side[:, None] * normal
+    assert np.ptp(fits[1][1] - across, axis=0).max() < 1e-6
+    assert np.abs(across).max() > cfg.table.half >= np.abs(fits[1][1]).max()
+
+
+def test_demonstrator_frees_a_tucked_corner_in_two_planned_moves(world_factory):
+    from handfold.world.physics import ClothState
+
+    world = world_factory(8)
+    flat, pos, flap, _, _ = _tuck_under(world, 0.06)
+    state = world.sim.flat_state((0.0, 0.0), 0.3)
+    state.positions[:] = pos
+    world.set_state(state)
+    world.settle()
+    demo = ScriptedDemonstrator(world, seed=8)
+    before = demo.coverage(world.state)
+    assert before < 0.95
+    # no single pull frees the flap: the best one previewed gains little
+    first = demo.next_action()
+    assert first.phase == "smooth" and demo._planned_smooth is not None
+    planned_cloth, planned_second = demo._planned_smooth
+    world.pick_and_place(first.pick, first.place, first.grasp_width)
+    demo.actions_taken += 1
+    assert np.array_equal(world.state.positions, planned_cloth)
+    # folding the covering layer back brings the flap up on top, then it is pulled out
+    assert demo.next_action() is planned_second
+    world.pick_and_place(planned_second.pick, planned_second.place, planned_second.grasp_width)
+    assert demo.coverage(world.state) >= 0.95 > before

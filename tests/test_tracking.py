@@ -171,3 +171,27 @@ def test_tracking_and_the_world_do_not_import_torch():
     code = ("import sys, handfold.tracking, handfold.recording, handfold.world, handfold.synthetic; "
             "sys.exit('torch' in sys.modules)")
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+
+
+def test_mirrored_reading_is_averaged_with_the_same_hand_only():
+    from handfold.tracking import average_mirrored
+
+    plain, same, other = hand(0.5, at=(100, 200)), hand(0.3, at=(104, 198)), hand(0.3, at=(260, 200))
+    assert np.allclose(average_mirrored(plain, [other, same]), (plain + same) / 2)
+    assert np.array_equal(average_mirrored(plain, [other]), plain)  # another hand: not averaged
+    assert np.array_equal(average_mirrored(plain, []), plain)
+
+
+@pytest.mark.skipif(not (RECORDINGS / "episode_014").exists(), reason="shipped recordings missing")
+def test_mirrored_reading_catches_a_pinch_mediapipe_misreads():
+    from handfold.recording import load_ground_truth
+
+    path = RECORDINGS / "episode_014"
+    truth = load_ground_truth(path)["actions"][0]  # read by the test only
+    end = truth["observation_after"][1]
+    # MediaPipe reads this fully visible pinch as open for six frames after it closes; the plain
+    # reading alone starts the grasp 7 frames late, the average with the mirrored reading on time
+    plain, _ = track_recording(path, TrackerConfig(mirror=False), max_frames=end)
+    both, _ = track_recording(path, max_frames=end)
+    assert plain.steps[0].grasp_frame - truth["pinch_close_frame"] > 3
+    assert abs(both.steps[0].grasp_frame - truth["pinch_close_frame"]) <= 3

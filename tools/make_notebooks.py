@@ -247,7 +247,10 @@ print(f"tracking {len(frames)} frames")
 
 We run MediaPipe Hands (legacy `solutions.hands` API, tracking mode) at 320x240, the size at which it
 was most accurate on these videos. Frames that are still and follow a frame without a hand are
-skipped: nothing is there to find.
+skipped: nothing is there to find. Each frame is also read **mirrored** by a second tracker, and the
+two readings of the hand are averaged: MediaPipe then sees a right hand as a left one and errs
+differently, and on the benchmark's recordings the average read two pinches right that one reading
+alone misread (`TrackerConfig(mirror=False)` reads once, about 10% faster).
 """),
     ("code", """
 config = TrackerConfig()

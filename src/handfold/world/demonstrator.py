@@ -10,7 +10,11 @@ ends together) into the small triangle, within 15 actions.
   far from its place to where it belongs (top-layer pinch or wide grasp), or take a tucked-under
   corner together with what covers it. Like a person it looks a little ahead: it tries its few best
   candidates (plus a whole-cloth fit's) on a copy of the cloth and keeps the one that covers most;
-  when none helps it looks at other misplaced spots and pulls a little past the place.
+  when none helps it looks at other misplaced spots and pulls a little past the place. Two moves
+  no pull can make are also tried: when the cloth was folded over a flap lying beneath it, the
+  other side up, it is laid back across the crease in one long move; and a flap tucked under the
+  cloth is freed in two (fold back the layer over it so that the flap comes up on top, then pull
+  the flap out to its place), planned together on copies of the cloth.
 - **Folding**: once the cloth is smooth (or only two actions remain), pinch a corner and lay it on
   the opposite one (aiming also at where that corner belongs in the fitted square, in case it is
   curled), then lay one of the two remaining ends on the other, trying both, with a wide all-layer
@@ -38,6 +42,15 @@ from .physics import ClothState
 from .world import ClothWorld
 
 SMOOTH_COVERAGE = 0.975
+#: Coverage that laying the cloth back across a flap beneath it must add beyond the best pull.
+UNDER_GAIN = 0.01
+#: Hidden, misplaced particles that make a tucked flap worth two moves to free.
+TUCK_PARTICLES = 15
+#: A two-move plan for a tucked flap is looked for when the best pull adds less coverage than this,
+#: and taken when it reaches this much more than the best pull.
+UNCOVER_WHEN, UNCOVER_GAIN = 0.03, 0.02
+#: How far (metres) the layer over a tucked flap is folded back to bring the flap up on top.
+UNCOVER_DISTANCES = (0.09, 0.12)
 #: Place points a fold tries around the ideal one: insets towards the source corner and sideways
 #: offsets (metres).
 FOLD_PLACES = ((0.0, 0.01, 0.02, 0.03, 0.04), (-0.01, 0.0, 0.01))
@@ -100,6 +113,37 @@ def face_orientation(rest_xy: np.ndarray, xy: np.ndarray, faces: np.ndarray) -> 
     return total / np.maximum(count, 1.0)
 
 
+def flat_fits(rest_xy: np.ndarray, grid_shape: tuple[int, int], positions: np.ndarray, faces: np.ndarray,
+              floor: float, margin: float, min_patch: int = 12) -> list[tuple[int, np.ndarray]]:
+    """Flat targets that keep a flat, bottom-layer patch of the cloth where it lies, largest first.
+
+    For each side up, the largest patch of particles that lie on the table (below `floor`) with
+    their faces that side up (at least `min_patch` of them) gives one target: the flat square
+    through that patch (rigidly fitted), shifted to lie within |x|, |y| <= `margin`. Returns
+    (patch size, target) pairs, at most one per side, largest patch first.
+    """
+    xy = positions[:, :2]
+    orient = face_orientation(rest_xy, xy, faces)
+    low = positions[:, 2] < floor
+    fits = []
+    for sign in (1.0, -1.0):
+        ok = (low & (orient * sign > 0.7)).reshape(grid_shape).astype(np.uint8)
+        n, labels = cv2.connectedComponents(ok, connectivity=4)
+        if n <= 1:
+            continue
+        sizes = np.bincount(labels.ravel())[1:]
+        k = int(np.argmax(sizes)) + 1
+        if sizes[k - 1] < min_patch:
+            continue
+        patch = labels.ravel() == k
+        src = rest_xy * np.array([sign, 1.0])
+        rot, t = kabsch(src[patch], xy[patch])
+        target = src @ rot + t
+        lo, hi = target.min(axis=0), target.max(axis=0)
+        fits.append((int(sizes[k - 1]), target + np.clip(0.0, -margin - lo, margin - hi)))
+    return sorted(fits, key=lambda f: -f[0])
+
+
 def fit_base(rest_xy: np.ndarray, grid_shape: tuple[int, int], positions: np.ndarray, faces: np.ndarray,
              floor: float, margin: float) -> np.ndarray | None:
     """Flat target that keeps the cloth's largest flat, bottom-layer, same-side-up patch where it lies.
@@ -108,28 +152,8 @@ def fit_base(rest_xy: np.ndarray, grid_shape: tuple[int, int], positions: np.nda
     the flaps folded over it (their faces are turned over) and the bunched parts back into the square
     that patch belongs to. Returns None when no such patch exists.
     """
-    xy = positions[:, :2]
-    orient = face_orientation(rest_xy, xy, faces)
-    low = positions[:, 2] < floor
-    best = None
-    for sign in (1.0, -1.0):
-        ok = (low & (orient * sign > 0.7)).reshape(grid_shape).astype(np.uint8)
-        n, labels = cv2.connectedComponents(ok, connectivity=4)
-        if n <= 1:
-            continue
-        sizes = np.bincount(labels.ravel())[1:]
-        k = int(np.argmax(sizes)) + 1
-        if best is None or sizes[k - 1] > best[0]:
-            best = (int(sizes[k - 1]), sign, labels.ravel() == k)
-    if best is None or best[0] < 12:
-        return None
-    _, sign, patch = best
-    src = rest_xy * np.array([sign, 1.0])
-    rot, t = kabsch(src[patch], xy[patch])
-    target = src @ rot + t
-    lo, hi = target.min(axis=0), target.max(axis=0)
-    shift = np.clip(0.0, -margin - lo, margin - hi)
-    return target + shift
+    fits = flat_fits(rest_xy, grid_shape, positions, faces, floor, margin)
+    return fits[0][1] if fits else None
 
 
 def top_down_mask(positions: np.ndarray, faces: np.ndarray, pixel: float = 0.0025, half: float = 0.2) -> np.ndarray:
@@ -169,7 +193,8 @@ class ScriptedDemonstrator:
     """Privileged expert that smooths and double-folds the cloth of a `ClothWorld`."""
 
     def __init__(self, world: ClothWorld, seed: int, max_actions: int = 15,
-                 smooth_coverage: float = SMOOTH_COVERAGE, candidates: int = 4, base_candidates: int = 3, hidden_candidates: int = 2) -> None:
+                 smooth_coverage: float = SMOOTH_COVERAGE, candidates: int = 4, base_candidates: int = 3, hidden_candidates: int = 2,
+                 under_candidates: int = 2, uncover_picks: int = 3) -> None:
         self.world = world
         self.rng = np.random.default_rng(seed)
         self.max_actions = max_actions
@@ -177,6 +202,8 @@ class ScriptedDemonstrator:
         self.candidates = candidates
         self.base_candidates = base_candidates
         self.hidden_candidates = hidden_candidates
+        self.under_candidates = under_candidates
+        self.uncover_picks = uncover_picks
         #: grasp widths tried for the first fold: a corner pinch lays the flap down mirrored best
         self.fold1_widths: tuple[float, ...] = (NARROW_GRASP,)
         topo = world.topology
@@ -188,6 +215,8 @@ class ScriptedDemonstrator:
         self._fold_pair: tuple[int, int] | None = None
         #: the second fold planned with the first: (cloth the first should leave, action)
         self._planned_fold2: tuple[np.ndarray, Action] | None = None
+        #: the second move of a two-move plan to free a tucked flap: (cloth the first should leave, action)
+        self._planned_smooth: tuple[np.ndarray, Action] | None = None
         w, l = world.config.cloth.width / 2, world.config.cloth.length / 2
         square = np.array([[-w, -l], [w, -l], [w, l], [-w, l]])
         #: the ideal silhouette after the first fold (the big triangle)
@@ -197,8 +226,8 @@ class ScriptedDemonstrator:
     def coverage(self, state: ClothState) -> float:
         return top_down_area(state.positions, self.world.faces) / self._flat_area
 
-    def _simulate(self, action: Action) -> ClothState:
-        return self.world.preview(action.pick, action.place, action.grasp_width)
+    def _simulate(self, action: Action, state: ClothState | None = None) -> ClothState:
+        return self.world.preview(action.pick, action.place, action.grasp_width, state)
 
     def _jitter(self, xy: np.ndarray, sigma: float = 0.003) -> np.ndarray:
         half = self.world.config.table.half - 0.005
@@ -236,24 +265,23 @@ class ScriptedDemonstrator:
     def _smoothing_action(self, state: ClothState) -> Action:
         cfg = self.world.config
         topo = self.world.topology
+        planned = self._planned_smooth
+        self._planned_smooth = None
+        if planned is not None and np.array_equal(planned[0], state.positions):
+            return planned[1]
         pos = state.positions
         margin = cfg.table.half - 0.01
         seen = visible(pos, cfg.cloth.spacing * 0.9, cfg.cloth.thickness * 0.5)
+        flats = flat_fits(topo.rest_xy, topo.grid_shape, pos, self.world.faces,
+                          self.world.sim.radius + 0.5 * cfg.cloth.thickness, margin)
+        base = flats[0][1] if flats else None
         fits = []
-        base = fit_base(topo.rest_xy, topo.grid_shape, pos, self.world.faces,
-                        self.world.sim.radius + 0.5 * cfg.cloth.thickness, margin)
         if base is not None:
             fits.append((base, self.base_candidates))
         fits.append((fit_flat(topo.rest_xy, pos[:, :2], margin), self.candidates - (self.base_candidates if base is not None else 0)))
         moves = []
         for target, count in fits:
-            if count <= 0:
-                continue
-            error = np.linalg.norm(pos[:, :2] - target, axis=1)
-            score = np.where(seen, error * np.where(self._boundary, 1.5, 1.0), -1.0)
-            order = np.argsort(-score)[: count * 3]
-            picks = [int(k) for k in order if score[k] > 0][:count] or [int(np.argmax(score))]
-            moves += [(k, target[k], (NARROW_GRASP, WIDE_GRASP)) for k in picks]
+            moves += self._pulls(pos, seen, target, count)
         if base is not None and self.hidden_candidates > 0:
             # a corner or edge tucked under another layer: take it together with what covers it
             error = np.linalg.norm(pos[:, :2] - base, axis=1) * np.where(self._boundary, 1.5, 1.0)
@@ -261,11 +289,18 @@ class ScriptedDemonstrator:
             moves += [(int(k), base[k], (WIDE_GRASP,)) for k in hidden if not seen[k] and error[k] > 0.02]
         current = self.coverage(state)
         best, best_cov = self._best_move(pos, moves)
+        if len(flats) > 1 and self.under_candidates > 0:
+            # a flap lying flat under the cloth, the other side up: the cloth may have been folded
+            # over it, and laying the cloth back across the crease smooths it in one long move. Such
+            # a move is taken only when it clearly beats the pulls towards the base square.
+            flip, flip_cov = self._best_move(pos, self._pulls(pos, seen, flats[1][1], self.under_candidates))
+            if flip_cov > best_cov + UNDER_GAIN:
+                best, best_cov = flip, flip_cov
         left = self.max_actions - self.actions_taken
         if best_cov < current + 0.003 and left > 3:
             # nothing obvious helps: look further, at misplaced spots away from those tried, and
             # pull the worst one a little past its place (the cloth drags back as it is let go)
-            target = base if base is not None else fits[-1][0]
+            target = base if base is not None else fits[0][0]
             error = np.linalg.norm(pos[:, :2] - target, axis=1) * np.where(self._boundary, 1.5, 1.0)
             tried = [k for k, _, _ in moves]
             extra = []
@@ -281,24 +316,94 @@ class ScriptedDemonstrator:
             action, cov = self._best_move(pos, retry)
             if cov > best_cov:
                 best, best_cov = action, cov
+        if base is not None and best_cov < current + UNCOVER_WHEN and left > 4:
+            # pulls gain little: a flap may be tucked under the cloth, which takes two moves to free
+            plan = self._uncover(state, seen, base)
+            if plan is not None and plan[3] > best_cov + UNCOVER_GAIN:
+                first, after, second, _ = plan
+                self._planned_smooth = (after.positions.copy(), second)
+                return first
         if best_cov < current + 0.003 and current >= 0.9:
             # smoothing has stalled on a nearly flat cloth: fold rather than waste actions
             self.phase = "fold1"
             return self._fold_action(state)
         return best
 
-    def _best_move(self, pos: np.ndarray, moves: list) -> tuple[Action | None, float]:
-        """Of (particle, goal, widths) moves, the pull whose preview covers most, and that coverage."""
+    def _pulls(self, pos: np.ndarray, seen: np.ndarray, target: np.ndarray, count: int) -> list:
+        """Up to `count` pulls of the visible particles lying farthest from their `target` place."""
+        if count <= 0:
+            return []
+        error = np.linalg.norm(pos[:, :2] - target, axis=1)
+        score = np.where(seen, error * np.where(self._boundary, 1.5, 1.0), -1.0)
+        order = np.argsort(-score)[: count * 3]
+        picks = [int(k) for k in order if score[k] > 0][:count] or [int(np.argmax(score))]
+        return [(k, target[k], (NARROW_GRASP, WIDE_GRASP)) for k in picks]
+
+    def _best_move(self, pos: np.ndarray, moves: list,
+                   state: ClothState | None = None) -> tuple[Action | None, float]:
+        """Of (particle, goal, widths) moves, the pull whose preview covers most, and that coverage.
+
+        Previewed on the world's cloth, or on `state` (whose positions `pos` are) to look ahead.
+        """
         best, best_cov = None, -1.0
         half = self.world.config.table.half - 0.005
         for k, goal, widths in moves:
             for width in widths:
                 action = Action(self._jitter(pos[k, :2]), np.clip(self._jitter(goal, 0.002), -half, half),
                                 width, "smooth")
-                cov = self.coverage(self._simulate(action))
+                cov = self.coverage(self._simulate(action, state))
                 if cov > best_cov:
                     best, best_cov = action, cov
         return best, best_cov
+
+    def _uncover(self, state: ClothState, seen: np.ndarray,
+                 base: np.ndarray) -> tuple[Action, ClothState, Action, float] | None:
+        """Two moves for a flap tucked under the cloth: fold back the layer over it, then pull it out.
+
+        A pull cannot free a tucked flap: the fingers take the layer above, or every layer, and the
+        flap is dragged along beneath. A person first folds the covering layer back from the crease,
+        away from where the flap belongs, so that the flap comes up on top, and then pulls it out to
+        its place, which unfolds the layer again. Both moves are previewed; returns the first, the
+        cloth it leads to, the second and the coverage they reach (None when no large flap is hidden).
+        """
+        pos = state.positions
+        cfg = self.world.config
+        error = np.linalg.norm(pos[:, :2] - base, axis=1)
+        flap = np.flatnonzero(~seen & (error > 0.02))
+        if flap.size < TUCK_PARTICLES:
+            return None
+        out = (base[flap] - pos[flap, :2]).mean(axis=0)
+        if np.linalg.norm(out) < 0.01:
+            return None
+        out /= np.linalg.norm(out)
+        gap = np.linalg.norm(pos[:, None, :2] - pos[None, flap, :2], axis=2).min(axis=1)
+        cover = np.flatnonzero(seen & (gap < 1.5 * cfg.cloth.spacing))
+        if cover.size == 0:
+            return None
+        # the covering layer at the crease: the visible particles over the flap lying furthest out
+        crease = cover[np.argsort(-(pos[cover, :2] @ out))[: self.uncover_picks]]
+        half = cfg.table.half - 0.005
+        firsts = []
+        for k in crease:
+            for distance in UNCOVER_DISTANCES:
+                for width in (NARROW_GRASP, WIDE_GRASP):
+                    action = Action(self._jitter(pos[k, :2]), np.clip(pos[k, :2] - distance * out, -half, half),
+                                    width, "smooth")
+                    after = self._simulate(action, state)
+                    shown = visible(after.positions, cfg.cloth.spacing * 0.9, cfg.cloth.thickness * 0.5)
+                    firsts.append((int(np.count_nonzero(shown[flap])), len(firsts), action, after))
+        best = None
+        for _, _, first, after in sorted(firsts, reverse=True)[:2]:
+            apos = after.positions
+            aseen = visible(apos, cfg.cloth.spacing * 0.9, cfg.cloth.thickness * 0.5)
+            flats = flat_fits(self.world.topology.rest_xy, self.world.topology.grid_shape, apos, self.world.faces,
+                              self.world.sim.radius + 0.5 * cfg.cloth.thickness, cfg.table.half - 0.01)
+            if not flats:
+                continue
+            second, cov = self._best_move(apos, self._pulls(apos, aseen, flats[0][1], self.base_candidates), after)
+            if second is not None and (best is None or cov > best[3]):
+                best = (first, after, second, cov)
+        return best
 
     def _fold_action(self, state: ClothState) -> Action:
         if self.phase == "fold1":
