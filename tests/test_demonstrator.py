@@ -159,10 +159,8 @@ def test_flat_fits_finds_the_square_of_a_flap_lying_under_the_cloth(world_factor
 
 
 def test_demonstrator_frees_a_tucked_corner_in_two_planned_moves(world_factory):
-    from handfold.world.physics import ClothState
-
     world = world_factory(8)
-    flat, pos, flap, _, _ = _tuck_under(world, 0.06)
+    _, pos, _, _, _ = _tuck_under(world, 0.06)
     state = world.sim.flat_state((0.0, 0.0), 0.3)
     state.positions[:] = pos
     world.set_state(state)
@@ -178,6 +176,22 @@ def test_demonstrator_frees_a_tucked_corner_in_two_planned_moves(world_factory):
     demo.actions_taken += 1
     assert np.array_equal(world.state.positions, planned_cloth)
     # folding the covering layer back brings the flap up on top, then it is pulled out
-    assert demo.next_action() is planned_second
+    assert demo.next_action() is planned_second and demo._planned_smooth is None
     world.pick_and_place(planned_second.pick, planned_second.place, planned_second.grasp_width)
     assert demo.coverage(world.state) >= 0.95 > before
+
+
+def test_a_planned_second_move_is_not_replayed_on_another_cloth(world_factory):
+    world = world_factory(8)
+    _, pos, _, _, _ = _tuck_under(world, 0.06)
+    state = world.sim.flat_state((0.0, 0.0), 0.3)
+    state.positions[:] = pos
+    world.set_state(state)
+    world.settle()
+    demo = ScriptedDemonstrator(world, seed=8)
+    first = demo.next_action()
+    planned_second = demo._planned_smooth[1]
+    # the cloth does not land as planned (another move was made): the demonstrator looks afresh
+    world.pick_and_place(first.pick, first.place + 0.02, first.grasp_width)
+    demo.actions_taken += 1
+    assert demo.next_action() is not planned_second

@@ -159,6 +159,11 @@ def test_track_cli(tmp_path):
     assert done.returncode == 0, done.stderr
     data = json.loads(out.read_text())
     assert data["format"] == "handfold-episode" and len(data["steps"]) >= 1
+    assert data["config"]["mirror"] is True
+    done = subprocess.run([sys.executable, "-m", "handfold", "track", str(RECORDINGS / "episode_000"),
+                           "--out", str(out), "--max-frames", "120", "--no-mirror"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert json.loads(out.read_text())["config"]["mirror"] is False
 
 
 def test_track_cli_bad_input(tmp_path):
@@ -195,3 +200,22 @@ def test_mirrored_reading_catches_a_pinch_mediapipe_misreads():
     both, _ = track_recording(path, max_frames=end)
     assert plain.steps[0].grasp_frame - truth["pinch_close_frame"] > 3
     assert abs(both.steps[0].grasp_frame - truth["pinch_close_frame"]) <= 3
+
+
+def test_a_mirrored_reading_maps_back_to_the_plain_pixels():
+    from types import SimpleNamespace
+
+    from handfold.tracking import _hands_seen
+
+    def result(xs):
+        marks = SimpleNamespace(landmark=[SimpleNamespace(x=x, y=0.25) for x in xs])
+        handed = SimpleNamespace(classification=[SimpleNamespace(score=0.9)])
+        return SimpleNamespace(multi_hand_landmarks=[marks], multi_handedness=[handed])
+
+    xs = np.linspace(0.1, 0.6, 21)
+    width, height = 320, 240
+    (plain, score), = _hands_seen(result(xs), width, height, mirrored=False)
+    (mirrored, _), = _hands_seen(result(1.0 - xs), width, height, mirrored=True)  # the same hand, mirrored
+    assert score == 0.9 and np.allclose(plain, mirrored)
+    assert np.allclose(plain[:, 0], xs * width - 0.5) and np.allclose(plain[:, 1], 0.25 * height - 0.5)
+    assert _hands_seen(SimpleNamespace(multi_hand_landmarks=None), width, height, mirrored=True) == []

@@ -113,7 +113,8 @@ def _track(args: argparse.Namespace) -> int:
     if not path.exists():
         print(f"handfold track: {path} does not exist", file=sys.stderr)
         return 2
-    overrides = {"grasp_threshold": args.grasp, "release_threshold": args.release, "mode": args.mode}
+    overrides = {"grasp_threshold": args.grasp, "release_threshold": args.release, "mode": args.mode,
+                 "mirror": False if args.no_mirror else None}
     config = replace(TrackerConfig(), **{k: v for k, v in overrides.items() if v is not None})
     out = Path(args.out) if args.out else (path / "episode.json" if path.is_dir() else path.with_suffix(".episode.json"))
     try:
@@ -293,6 +294,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--release", type=float, help="release threshold")
     p.add_argument("--mode", choices=["normalized", "pixels"], help="normalised (default) or the paper's pixels")
     p.add_argument("--max-frames", type=int, help="track only the first N frames")
+    p.add_argument("--no-mirror", action="store_true",
+                   help="read each frame once, not also mirrored (about 10%% faster, less accurate)")
     p.set_defaults(func=_track)
     p = sub.add_parser("build-dataset", help="turn tracked episodes into the 64x64 training dataset")
     p.add_argument("episodes", nargs="+", help="episode JSON files made by `handfold track`")

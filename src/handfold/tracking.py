@@ -63,7 +63,7 @@ class TrackerConfig:
     err differently: on the 20 benchmark recordings a pinch the plain reading took as open for six
     frames, and another one the mirrored reading alone misread, were both read right by the average
     (event recall 0.994 -> 1.0, pick error p90 1.16 -> 0.93 cm), at 54 against 61 frames/s on
-    2 cores. Mirroring only near a pinch was no faster and placed picks worse (a tracker that
+    2 cores. A frame where only one reading finds a hand takes that reading alone. Mirroring only near a pinch was no faster and placed picks worse (a tracker that
     restarts as the pinch closes).
     """
 
@@ -173,6 +173,9 @@ def average_mirrored(lm: np.ndarray, mirrored: list[np.ndarray]) -> np.ndarray:
     The same hand is the mirrored reading whose wrist lies within one hand size of `lm`'s; with
     none (the mirrored tracker lost the hand or followed another), `lm` is returned unchanged.
     """
+    lm = np.asarray(lm, dtype=np.float64)
+    if lm.shape != (21, 2) or any(np.shape(m) != (21, 2) for m in mirrored):
+        raise ValueError("hand landmarks must be (21, 2) arrays of pixels")
     if not mirrored:
         return lm
     size = np.linalg.norm(lm[WRIST] - lm[MIDDLE_MCP])
@@ -215,7 +218,7 @@ def track_hands(frames: Iterable[np.ndarray], config: TrackerConfig | None = Non
                                         min_tracking_confidence=config.min_tracking_confidence)
 
     with tracker() as hands, (tracker() if config.mirror else nullcontext()) as mirror, \
-            ThreadPoolExecutor(max_workers=1) as pool:
+            (ThreadPoolExecutor(max_workers=1) if config.mirror else nullcontext()) as pool:
         for frame in tqdm(frames, total=n_frames, desc="tracking", unit="frame", disable=not progress):
             frame = np.asarray(frame)
             if frame.ndim != 3 or frame.shape[2] != 3 or frame.dtype != np.uint8:

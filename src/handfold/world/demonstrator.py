@@ -14,7 +14,7 @@ ends together) into the small triangle, within 15 actions.
   no pull can make are also tried: when the cloth was folded over a flap lying beneath it, the
   other side up, it is laid back across the crease in one long move; and a flap tucked under the
   cloth is freed in two (fold back the layer over it so that the flap comes up on top, then pull
-  the flap out to its place), planned together on copies of the cloth.
+  towards the square again, which brings the flap out), planned together on copies of the cloth.
 - **Folding**: once the cloth is smooth (or only two actions remain), pinch a corner and lay it on
   the opposite one (aiming also at where that corner belongs in the fitted square, in case it is
   curled), then lay one of the two remaining ends on the other, trying both, with a wide all-layer
@@ -245,6 +245,7 @@ class ScriptedDemonstrator:
         left = self.max_actions - self.actions_taken
         if self.phase == "smooth" and (self.coverage(state) >= self.smooth_coverage or left <= 2):
             self.phase = "fold1"
+            self._planned_smooth = None
         if self.phase == "smooth":
             return self._smoothing_action(state)
         return self._fold_action(state)
@@ -292,7 +293,7 @@ class ScriptedDemonstrator:
         if len(flats) > 1 and self.under_candidates > 0:
             # a flap lying flat under the cloth, the other side up: the cloth may have been folded
             # over it, and laying the cloth back across the crease smooths it in one long move. Such
-            # a move is taken only when it clearly beats the pulls towards the base square.
+            # a move is taken only when it clearly beats the best other move.
             flip, flip_cov = self._best_move(pos, self._pulls(pos, seen, flats[1][1], self.under_candidates))
             if flip_cov > best_cov + UNDER_GAIN:
                 best, best_cov = flip, flip_cov
@@ -363,13 +364,21 @@ class ScriptedDemonstrator:
         A pull cannot free a tucked flap: the fingers take the layer above, or every layer, and the
         flap is dragged along beneath. A person first folds the covering layer back from the crease,
         away from where the flap belongs, so that the flap comes up on top, and then pulls it out to
-        its place, which unfolds the layer again. Both moves are previewed; returns the first, the
-        cloth it leads to, the second and the coverage they reach (None when no large flap is hidden).
+        its place, which unfolds the layer again. The flap is the largest connected patch of hidden
+        particles lying over 2 cm from their place; the second move is the best pull towards the
+        square refitted after the first (usually the flap's). Both moves are previewed; returns
+        the first, the cloth it leads to, the second and the coverage they reach (None when no
+        large flap is hidden).
         """
         pos = state.positions
         cfg = self.world.config
         error = np.linalg.norm(pos[:, :2] - base, axis=1)
-        flap = np.flatnonzero(~seen & (error > 0.02))
+        hidden = (~seen & (error > 0.02)).reshape(self.world.topology.grid_shape).astype(np.uint8)
+        n, labels = cv2.connectedComponents(hidden, connectivity=8)
+        if n <= 1:
+            return None
+        sizes = np.bincount(labels.ravel())[1:]
+        flap = np.flatnonzero(labels.ravel() == int(np.argmax(sizes)) + 1)  # the largest hidden flap
         if flap.size < TUCK_PARTICLES:
             return None
         out = (base[flap] - pos[flap, :2]).mean(axis=0)
