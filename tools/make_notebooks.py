@@ -3,6 +3,7 @@
     python tools/make_notebooks.py
 """
 
+import hashlib
 from pathlib import Path
 
 import nbformat
@@ -15,11 +16,13 @@ def notebook(cells):
     nb = new_notebook()
     nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
     out = []
-    for kind, src in cells:
+    for k, (kind, src) in enumerate(cells):
+        # ids from the position and text, so regenerating an unchanged cell leaves it as it was
+        cell_id = hashlib.sha1(f"{k}:{src.strip()}".encode()).hexdigest()[:8]
         if kind == "md":
-            out.append(new_markdown_cell(src.strip()))
+            out.append(new_markdown_cell(src.strip(), id=cell_id))
         else:
-            cell = new_code_cell(src.strip())
+            cell = new_code_cell(src.strip(), id=cell_id)
             if kind == "parameters":
                 cell.metadata["tags"] = ["parameters"]
             out.append(cell)
