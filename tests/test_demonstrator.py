@@ -140,6 +140,17 @@ def _tuck_under(world, depth: float):
     return flat, pos, flap, crease, normal
 
 
+def _tucked_world(world_factory):
+    """A world whose cloth has a 6 cm corner tucked under it, settled."""
+    world = world_factory(8)
+    _, pos, _, _, _ = _tuck_under(world, 0.06)
+    state = world.sim.flat_state((0.0, 0.0), 0.3)
+    state.positions[:] = pos
+    world.set_state(state)
+    world.settle()
+    return world
+
+
 def test_flat_fits_finds_the_square_of_a_flap_lying_under_the_cloth(world_factory):
     from handfold.world.demonstrator import flat_fits
 
@@ -159,12 +170,7 @@ def test_flat_fits_finds_the_square_of_a_flap_lying_under_the_cloth(world_factor
 
 
 def test_demonstrator_frees_a_tucked_corner_in_two_planned_moves(world_factory):
-    world = world_factory(8)
-    _, pos, _, _, _ = _tuck_under(world, 0.06)
-    state = world.sim.flat_state((0.0, 0.0), 0.3)
-    state.positions[:] = pos
-    world.set_state(state)
-    world.settle()
+    world = _tucked_world(world_factory)
     demo = ScriptedDemonstrator(world, seed=8)
     before = demo.coverage(world.state)
     assert before < 0.95
@@ -182,12 +188,7 @@ def test_demonstrator_frees_a_tucked_corner_in_two_planned_moves(world_factory):
 
 
 def test_a_planned_second_move_is_not_replayed_on_another_cloth(world_factory):
-    world = world_factory(8)
-    _, pos, _, _, _ = _tuck_under(world, 0.06)
-    state = world.sim.flat_state((0.0, 0.0), 0.3)
-    state.positions[:] = pos
-    world.set_state(state)
-    world.settle()
+    world = _tucked_world(world_factory)
     demo = ScriptedDemonstrator(world, seed=8)
     first = demo.next_action()
     planned_second = demo._planned_smooth[1]

@@ -229,6 +229,18 @@ class ScriptedDemonstrator:
     def _simulate(self, action: Action, state: ClothState | None = None) -> ClothState:
         return self.world.preview(action.pick, action.place, action.grasp_width, state)
 
+    def _seen(self, positions: np.ndarray) -> np.ndarray:
+        """Which particles the camera can see (no other layer above them)."""
+        cfg = self.world.config.cloth
+        return visible(positions, cfg.spacing * 0.9, cfg.thickness * 0.5)
+
+    def _flats(self, positions: np.ndarray) -> list[tuple[int, np.ndarray]]:
+        """`flat_fits` of this world's cloth, kept on the table with a 1 cm margin."""
+        cfg = self.world.config
+        topo = self.world.topology
+        return flat_fits(topo.rest_xy, topo.grid_shape, positions, self.world.faces,
+                         self.world.sim.radius + 0.5 * cfg.cloth.thickness, cfg.table.half - 0.01)
+
     def _jitter(self, xy: np.ndarray, sigma: float = 0.003) -> np.ndarray:
         half = self.world.config.table.half - 0.005
         return np.clip(xy + self.rng.normal(0.0, sigma, 2), -half, half)
@@ -272,9 +284,8 @@ class ScriptedDemonstrator:
             return planned[1]
         pos = state.positions
         margin = cfg.table.half - 0.01
-        seen = visible(pos, cfg.cloth.spacing * 0.9, cfg.cloth.thickness * 0.5)
-        flats = flat_fits(topo.rest_xy, topo.grid_shape, pos, self.world.faces,
-                          self.world.sim.radius + 0.5 * cfg.cloth.thickness, margin)
+        seen = self._seen(pos)
+        flats = self._flats(pos)
         base = flats[0][1] if flats else None
         fits = []
         if base is not None:
@@ -399,14 +410,12 @@ class ScriptedDemonstrator:
                     action = Action(self._jitter(pos[k, :2]), np.clip(pos[k, :2] - distance * out, -half, half),
                                     width, "smooth")
                     after = self._simulate(action, state)
-                    shown = visible(after.positions, cfg.cloth.spacing * 0.9, cfg.cloth.thickness * 0.5)
-                    firsts.append((int(np.count_nonzero(shown[flap])), len(firsts), action, after))
+                    shown = self._seen(after.positions)
+                    firsts.append((int(np.count_nonzero(shown[flap])), len(firsts), action, after, shown))
         best = None
-        for _, _, first, after in sorted(firsts, reverse=True)[:2]:
+        for _, _, first, after, aseen in sorted(firsts, key=lambda f: f[:2], reverse=True)[:2]:
             apos = after.positions
-            aseen = visible(apos, cfg.cloth.spacing * 0.9, cfg.cloth.thickness * 0.5)
-            flats = flat_fits(self.world.topology.rest_xy, self.world.topology.grid_shape, apos, self.world.faces,
-                              self.world.sim.radius + 0.5 * cfg.cloth.thickness, cfg.table.half - 0.01)
+            flats = self._flats(apos)
             if not flats:
                 continue
             second, cov = self._best_move(apos, self._pulls(apos, aseen, flats[0][1], self.base_candidates), after)
@@ -466,9 +475,8 @@ class ScriptedDemonstrator:
         half = cfg.table.half - 0.005
         if phase == "fold1":
             widths, goal = self.fold1_widths, self._half_goal
-            topo = self.world.topology
-            flat = fit_base(topo.rest_xy, topo.grid_shape, pos, self.world.faces,
-                            self.world.sim.radius + 0.5 * cfg.cloth.thickness, cfg.table.half - 0.01)
+            flats = self._flats(pos)
+            flat = flats[0][1] if flats else None
         else:
             widths, goal, flat = (WIDE_GRASP,), self.world.goal, None
         aims = []
