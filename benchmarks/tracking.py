@@ -56,18 +56,20 @@ def record_fresh(out: Path, n: int) -> list[Path]:
 
 def evaluate(folder: Path, config, overlap: float, track=None) -> dict:
     """Track one recording (or reuse `track`) and compare with its ground truth."""
-    from handfold.recording import load_ground_truth, open_recording
-    from handfold.tracking import bridge_gaps, extract_episode, track_hands
+    from handfold.recording import CameraInfo, load_ground_truth
+    from handfold.tracking import bridge_gaps, extract_episode, track_recording
 
-    start = time.perf_counter()
-    rec = open_recording(folder)
+    start = time.perf_counter()  # what `handfold track` does: stream the colour video and track it
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        track = track_hands(rec.rgb, config) if track is None else bridge_gaps(track, config.bridge_gap)
-        episode = extract_episode(track, config, recording=str(folder))
+        if track is None:
+            episode, track = track_recording(folder, config)
+        else:
+            track = bridge_gaps(track, config.bridge_gap)
+            episode = extract_episode(track, config, recording=str(folder))
     seconds = time.perf_counter() - start
     gt = load_ground_truth(folder)
-    camera = rec.camera.to_camera()
+    camera = CameraInfo.from_dict(json.loads((folder / "camera.json").read_text())).to_camera()
     still = np.array([c == "1" for c in gt["still_frames"]])
     used, matches = set(), []
     for a in gt["actions"]:
@@ -94,7 +96,7 @@ def evaluate(folder: Path, config, overlap: float, track=None) -> dict:
     for a, s in matches:
         samples.append((track.landmarks[s.pick_frame], a["pick"]["pixel"], a["pick"]["world"][2]))
         samples.append((track.landmarks[s.place_frame], a["place"]["pixel"], a["place"]["world"][2]))
-    return {"name": folder.parent.name + "/" + folder.name, "frames": rec.n_frames, "seconds": seconds,
+    return {"name": folder.parent.name + "/" + folder.name, "frames": track.n_frames, "seconds": seconds,
             "steps": len(episode.steps), "actions": len(gt["actions"]), "matched": len(matches),
             "pick_cm": [cm(s.pick, a["pick"]) for a, s in matches],
             "frame_errors": [abs(s.grasp_frame - a["pinch_close_frame"]) for a, s in matches]

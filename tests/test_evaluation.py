@@ -12,10 +12,10 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from handfold.evaluation import (PAPER_RESULTS, EpisodeRecord, EpisodeSpec, Evaluation, StepRecord,  # noqa: E402
-                                 ablations, episode_seed, episode_specs, evaluate, evaluate_protocol, format_table,
-                                 initial_state, load_evaluation, load_policy, load_protocol, resolve_checkpoint,
-                                 run_episode, run_episodes, save_evaluation, save_protocol, table_rows,
-                                 wilson_interval)
+                                 ablations, episode_seed, episode_specs, evaluate, evaluate_protocol, format_smoothing,
+                                 format_table, initial_state, load_evaluation, load_policy, load_protocol,
+                                 resolve_checkpoint, run_episode, run_episodes, save_evaluation, save_protocol,
+                                 smoothing_rows, table_rows, wilson_interval)
 from handfold.models import CheckpointError, ModelConfig, build_model, save_checkpoint  # noqa: E402
 from handfold.world import ClothWorld  # noqa: E402
 
@@ -141,6 +141,23 @@ def test_success_counting_and_table_rows():
         table_rows({"picktoplace": ours}, "smooth")
 
 
+def test_smoothing_rows_count_the_actions_before_the_cloth_is_smooth():
+    def episode(run, coverages):
+        return EpisodeRecord("picktoplace", "full", 0, run, 0,
+                             [StepRecord(k, c, 0.5, False) for k, c in enumerate(coverages)])
+
+    # reaches 0.9 after 2 actions (the fold after it does not count); never reaches it (a premature
+    # fold at the second action counts as a loss)
+    e = Evaluation("picktoplace", "full", [episode(0, [0.5, 0.7, 0.92, 0.5]), episode(1, [0.5, 0.8, 0.45, 0.6])],
+                   runs=2, configurations=(0,))
+    row, = smoothing_rows({"picktoplace": e})
+    assert row["actions"] == 5 and row["reached"] == 1 and row["median_actions_to_reach"] == 2
+    assert row["gain_per_action"] == pytest.approx((0.42 + 0.1) / 5)
+    assert row["losing_share"] == pytest.approx(1 / 5)
+    text = format_smoothing([row])
+    assert "| PickToPlace | 0.104 | 0.20 | 1/2 | 2 |" in text
+
+
 def test_protocol_json_round_trip_and_figures(tmp_path):
     results = evaluate_protocol(["human", "random"], ["smooth"], runs=1, steps=1, workers=1, progress=False,
                                 keep_images=True)
@@ -162,6 +179,10 @@ def test_protocol_json_round_trip_and_figures(tmp_path):
     assert figures.success_and_failure(records[1:], fallback=[human]) == (human, records[1])
     figures.plot_episode_metrics([success, failure])
     figures.plot_gallery(results)
+    fig = figures.plot_coverage_curves(results["smooth"])
+    assert [len(ax.lines) for ax in fig.axes] == [2, 2]  # one episode and the 0.9 line per method
+    with pytest.raises(ValueError, match="no evaluation"):
+        figures.plot_coverage_curves({})
     world = ClothWorld(seed=0)
     policies = {m: load_policy(m, _checkpoint(tmp_path, m)) for m in ("pickplace", "picktoplace")}
     examples = figures.first_fold_examples(world, [initial_state(world, "smooth", 0, 0)], policies)

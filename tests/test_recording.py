@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from handfold.recording import (CameraInfo, RecordingError, RecordingWriter, load_ground_truth, open_recording,
-                                open_video)
+                                open_video, stream_video)
 from handfold.world import Camera
 from handfold.world.config import CameraConfig
 
@@ -103,6 +103,30 @@ def test_corrupt_and_empty_video(tmp_path):
         open_recording(tmp_path / "rec")
     with pytest.raises(RecordingError, match="does not exist"):
         open_video(tmp_path / "nothing.mp4")
+
+
+def test_streamed_frames_are_the_recordings_and_bad_videos_fail_clearly(tmp_path):
+    import itertools
+    import threading
+
+    _write(tmp_path / "rec")
+    stream = stream_video(tmp_path / "rec")
+    assert len(stream) == 12
+    assert np.array_equal(np.stack(list(stream)), open_recording(tmp_path / "rec").rgb)
+    assert np.array_equal(np.stack(list(stream_video(tmp_path / "rec" / "rgb.mp4"))), np.stack(list(stream)))
+    frames = iter(stream)  # stopping early stops the decoding thread
+    assert len(list(itertools.islice(frames, 3))) == 3
+    frames.close()
+    assert not any(t.name.startswith("decode") for t in threading.enumerate())
+    (tmp_path / "rec" / "rgb.mp4").write_bytes(b"not a video at all" * 10)
+    with pytest.raises(RecordingError, match="rgb.mp4"):
+        list(stream_video(tmp_path / "rec"))
+    (tmp_path / "rec" / "rgb.mp4").unlink()  # gone after the stream was made: an error, not a hang
+    with pytest.raises(RecordingError, match="rgb.mp4"):
+        list(stream)
+    (tmp_path / "rec" / "camera.json").unlink()
+    with pytest.raises(RecordingError, match="camera.json"):
+        stream_video(tmp_path / "rec")
 
 
 def test_mismatched_stream_lengths(tmp_path):

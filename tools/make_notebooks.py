@@ -820,8 +820,8 @@ import numpy as np
 from IPython.display import Markdown, display
 
 from handfold.evaluation import (METHOD_LABELS, PAPER_RESULTS, SMOOTH_SEED, TASK_LABELS, evaluate_protocol,
-                                 format_table, initial_state, load_policy, protocol_document, resolve_checkpoint,
-                                 table_rows)
+                                 format_smoothing, format_table, initial_state, load_policy, protocol_document,
+                                 resolve_checkpoint, smoothing_rows, table_rows)
 from handfold.evaluation import figures
 from handfold.io import write_json_atomic
 from handfold.models import CheckpointError
@@ -910,6 +910,19 @@ interval, the mean best IoU and the mean ISC; the paper's numbers beside. The pa
     ("code", """
 if "full" in results:
     display(Markdown(format_table(table_rows(results["full"], "full"))))
+"""),
+    ("md", """
+Where the full task is won or lost: folding starts from a smooth cloth, so first the crumpled
+cloth must be smoothed. Below, per method, the actions each episode takes before its coverage first
+reaches 0.9 (all of them when it never does): the coverage they gain on average, the share that
+lose more than 0.02 (a move that rumples the cloth, or a fold made too early), and how many
+episodes get there. The demonstrator smooths with look-ahead on the true particles; the learned
+policy has to imitate that from the few dozen smoothing moves of its ten demonstrations.
+"""),
+    ("code", """
+if "full" in results:
+    display(Markdown(format_smoothing(smoothing_rows(results["full"]))))
+    figures.plot_coverage_curves(results["full"]); plt.show()
 """),
     ("md", """
 ## 4. Table II: from smooth

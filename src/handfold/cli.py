@@ -295,7 +295,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mode", choices=["normalized", "pixels"], help="normalised (default) or the paper's pixels")
     p.add_argument("--max-frames", type=int, help="track only the first N frames")
     p.add_argument("--no-mirror", action="store_true",
-                   help="read each frame once, not also mirrored (about 10%% faster, less accurate)")
+                   help="read each frame once, not also mirrored (about 25%% faster, less accurate)")
     p.set_defaults(func=_track)
     p = sub.add_parser("build-dataset", help="turn tracked episodes into the 64x64 training dataset")
     p.add_argument("episodes", nargs="+", help="episode JSON files made by `handfold track`")

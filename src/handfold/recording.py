@@ -16,7 +16,8 @@ A recording is a folder (DESIGN.md section 2):
 
 A RealSense recording becomes one by writing its colour frames to rgb.mp4, its depth frames to
 depth.npz (or depth/*.png) and its camera intrinsics to camera.json; `write_camera_json` documents
-the keys. `open_video` reads a plain video file when only tracking is wanted.
+the keys. `open_video` reads a plain video file when only tracking is wanted, and `stream_video`
+streams the colour frames of either, decoded on another thread while the tracker works.
 
 Writing is atomic: `RecordingWriter` fills a hidden temporary folder beside the target and renames
 it into place only when every stream is complete, so an interrupted write never leaves a folder
@@ -28,8 +29,10 @@ from __future__ import annotations
 import json
 import math
 import os
+import queue
 import shutil
 import tempfile
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
@@ -283,9 +286,7 @@ class RecordingWriter:
 
 
 # ---------------------------------------------------------------------- reader
-def _read_video(path: Path, gray: bool = False) -> tuple[np.ndarray, float]:
-    """Every frame of a video file as an array (T, H, W, 3) RGB uint8, or (T, H, W) for `gray`,
-    and the frame rate the file states (0 when it states none)."""
+def _open_capture(path: Path) -> cv2.VideoCapture:
     if not path.exists():
         raise RecordingError(f"video {path} does not exist")
     if path.stat().st_size == 0:
@@ -293,6 +294,13 @@ def _read_video(path: Path, gray: bool = False) -> tuple[np.ndarray, float]:
     cap = cv2.VideoCapture(str(path))
     if not cap.isOpened():
         raise RecordingError(f"cannot open video {path}: corrupt, or a codec OpenCV lacks")
+    return cap
+
+
+def _read_video(path: Path, gray: bool = False) -> tuple[np.ndarray, float]:
+    """Every frame of a video file as an array (T, H, W, 3) RGB uint8, or (T, H, W) for `gray`,
+    and the frame rate the file states (0 when it states none)."""
+    cap = _open_capture(path)
     frames = []
     fps = cap.get(cv2.CAP_PROP_FPS)
     try:
@@ -306,6 +314,88 @@ def _read_video(path: Path, gray: bool = False) -> tuple[np.ndarray, float]:
     if not frames:
         raise RecordingError(f"video {path} has no readable frames (corrupt or empty)")
     return np.ascontiguousarray(np.stack(frames)), float(fps) if fps and math.isfinite(fps) else 0.0
+
+
+class VideoStream:
+    """The RGB frames of a video file, decoded on a background thread a few frames ahead.
+
+    For one pass over a long video (tracking): nothing is held but the frames in flight, and
+    decoding (OpenCV releases the GIL) overlaps with the consumer's work. The file is checked when
+    the stream is made; a video that opens but yields no frame raises when iterated. `len` is the
+    frame count the container states (for progress bars), 0 when it states none.
+    """
+
+    def __init__(self, path: str | Path, ahead: int = 16) -> None:
+        self.path = Path(path)
+        cap = _open_capture(self.path)
+        count = cap.get(cv2.CAP_PROP_FRAME_COUNT)
+        cap.release()
+        self._len = int(count) if count and math.isfinite(count) and count > 0 else 0
+        self.ahead = ahead
+
+    def __len__(self) -> int:
+        return self._len
+
+    def __iter__(self) -> Iterator[np.ndarray]:
+        frames: queue.Queue = queue.Queue(maxsize=self.ahead)
+        stop = threading.Event()
+        end = object()
+
+        def decode() -> None:
+            try:
+                cap = _open_capture(self.path)
+                try:
+                    while not stop.is_set():
+                        ok, frame = cap.read()
+                        if not ok:
+                            break
+                        item = np.ascontiguousarray(frame[:, :, ::-1])
+                        while not stop.is_set():
+                            try:
+                                frames.put(item, timeout=0.1)
+                                break
+                            except queue.Full:
+                                continue
+                finally:
+                    cap.release()
+            except Exception as err:  # handed to the consumer, which raises it
+                frames.put(err)
+            finally:
+                frames.put(end)
+
+        thread = threading.Thread(target=decode, name=f"decode {self.path.name}", daemon=True)
+        thread.start()
+        count = 0
+        try:
+            while (item := frames.get()) is not end:
+                if isinstance(item, Exception):
+                    raise RecordingError(f"decoding {self.path} failed after {count} frames: {item}") from item
+                count += 1
+                yield item
+            if count == 0:
+                raise RecordingError(f"video {self.path} has no readable frames (corrupt or empty)")
+        finally:
+            stop.set()
+            while thread.is_alive():  # unblock a decoder waiting on a full queue
+                try:
+                    frames.get(timeout=0.1)
+                except queue.Empty:
+                    pass
+            thread.join()
+
+
+def stream_video(path: str | Path) -> VideoStream:
+    """The colour frames of a recording folder (its rgb.mp4) or of a plain video file, streamed.
+
+    A folder must hold camera.json, as any recording; its other streams are not read (tracking
+    needs colour only; `open_recording` reads and cross-checks them all).
+    """
+    path = Path(path)
+    if path.is_dir():
+        if not (path / "camera.json").exists():
+            raise RecordingError(f"{path} has no camera.json (intrinsics and depth scale are needed)")
+        path = path / "rgb.mp4"
+    return VideoStream(path)
 
 
 class VideoFrames:

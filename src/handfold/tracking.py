@@ -19,6 +19,7 @@ Nothing here imports torch, and nothing reads a synthetic recording's ground tru
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import warnings
@@ -62,9 +63,10 @@ class TrackerConfig:
     are averaged. Its hand model reads a right hand in the mirror as a left one, so the two readings
     err differently: on the 20 benchmark recordings a pinch the plain reading took as open for six
     frames, and another one the mirrored reading alone misread, were both read right by the average
-    (event recall 0.994 -> 1.0, pick error p90 1.16 -> 0.93 cm), at 54 against 61 frames/s on
-    2 cores. A frame where only one reading finds a hand takes that reading alone. Mirroring only near a pinch was no faster and placed picks worse (a tracker that
-    restarts as the pinch closes).
+    (event recall 0.994 -> 1.0, pick error p90 1.16 -> 0.93 cm). On 2 cores, with the frames already
+    decoded, it reads 79 against 87 frames/s. A frame where only one reading finds a hand takes that
+    reading alone. Mirroring only near a pinch was no faster and placed picks worse (a tracker that
+    restarts as the pinch closes); a mirrored tracker looking for one hand, not two, was no faster.
     """
 
     input_width: int = 320
@@ -512,13 +514,23 @@ def extract_episode(track: HandTrack, config: TrackerConfig | None = None, recor
 
 def track_recording(path: str | Path, config: TrackerConfig | None = None, progress: bool = False,
                     max_frames: int | None = None) -> tuple[Episode, HandTrack]:
-    """Track a recording folder (or a plain video file): the Episode and the per-frame track."""
-    from .recording import Recording, open_video
+    """Track a recording folder (or a plain video file): the Episode and the per-frame track.
+
+    Only the colour video is read, streamed: frames are decoded on another thread while MediaPipe
+    reads the previous ones.
+    """
+    from .recording import stream_video
 
     path = Path(path)
-    source = Recording(path) if path.is_dir() else open_video(path)
-    frames = source.rgb if max_frames is None else source.rgb[:max_frames]
-    track = track_hands(frames, config, n_frames=len(frames), progress=progress)
+    stream = stream_video(path)
+    n = len(stream) or None
+    if max_frames is not None and n is not None:
+        n = min(n, max_frames)
+    frames = iter(stream)
+    try:
+        track = track_hands(itertools.islice(frames, max_frames), config, n_frames=n, progress=progress)
+    finally:
+        frames.close()  # stops the decoding thread when only the first frames were wanted
     return extract_episode(track, config, recording=str(path)), track
 
 

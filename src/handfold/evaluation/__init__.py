@@ -7,7 +7,8 @@ The pieces, one job each:
 
 - `methods`: the methods an episode runs (Human, PickToPlace, Pick+Place, Random) and their checkpoints;
 - `protocol`: tasks, initial states, seeded episodes, parallel runs, `Evaluation` and its JSON;
-- `tables`: the paper's Tables I and II with its own numbers beside (`PAPER_RESULTS`), Wilson intervals;
+- `tables`: the paper's Tables I and II with its own numbers beside (`PAPER_RESULTS`), Wilson intervals,
+  and how fast each method smooths a crumpled cloth (`smoothing_rows`);
 - `figures`: metrics over an episode, a gallery of initial and best states, the baseline's failure (matplotlib);
 - `ablations`: dataset and training variants one parameter away (negatives, augmentation, ground-truth
   actions, number of demonstrations), trained and evaluated.
@@ -19,14 +20,15 @@ from .protocol import (DEFAULT_RUNS, DEFAULT_STEPS, SMOOTH_SEED, TASK_LABELS, TA
                        Evaluation, StepRecord, check_task, episode_seed, episode_specs, evaluate, evaluate_protocol,
                        initial_state, load_evaluation, load_protocol, protocol_document, run_episode, run_episodes,
                        save_evaluation, save_protocol, summarize, task_configurations)
-from .tables import PAPER_RESULTS, format_table, table_rows, wilson_interval
+from .tables import (PAPER_RESULTS, format_smoothing, format_table, smoothing_rows, table_rows,
+                     wilson_interval)
 
 __all__ = [
     "CHECKPOINT_DIR", "DEFAULT_RUNS", "DEFAULT_STEPS", "EpisodeRecord", "EpisodeSpec", "Evaluation", "LEARNED_METHODS",
     "METHODS", "METHOD_LABELS", "PAPER_RESULTS", "RandomPolicy", "SMOOTH_SEED", "StepRecord", "TASKS", "TASK_LABELS",
     "check_method", "check_task", "default_checkpoint", "episode_seed", "episode_specs", "evaluate",
-    "evaluate_protocol", "format_table", "initial_state", "load_evaluation", "load_policy", "load_protocol",
+    "evaluate_protocol", "format_smoothing", "format_table", "initial_state", "load_evaluation", "load_policy", "load_protocol",
     "make_actor", "protocol_document", "resolve_checkpoint", "run_episode", "run_episodes", "save_evaluation",
-    "save_protocol", "summarize", "table_rows",
+    "save_protocol", "smoothing_rows", "summarize", "table_rows",
     "task_configurations", "wilson_interval",
 ]

@@ -6,7 +6,9 @@
 - `plot_gallery`: the initial and the best-IoU state of each method's best episode per task (the
   paper's "start and best timestep ... for the best episode for each task");
 - `plot_correspondence`: the Pick+Place baseline's pick and place maps next to PickToPlace's pick
-  scores and the place map of its chosen pick, on one observation (the paper's failure figure).
+  scores and the place map of its chosen pick, on one observation (the paper's failure figure);
+- `plot_coverage_curves`: every episode's coverage over its actions, one panel per method (how fast,
+  and how surely, each one smooths a crumpled cloth before folding).
 
 `success_and_failure`, `best_episode` and `first_fold_examples` choose what to show.
 """
@@ -178,5 +180,27 @@ def plot_correspondence(observation, baseline_decision, ours_decision, baseline_
     _panel(ax[1, 0], o.pick_scores, mask, "PickToPlace: score of each pick it tried", pick=o.pick)
     _panel(ax[1, 1], o.place_map, mask, "PickToPlace: place map of its pick", o.pick, o.place)
     _panel(ax[1, 2], depth, mask, "PickToPlace action" + suffix(ours_fold_iou), o.pick, o.place, cmap="viridis")
+    fig.tight_layout()
+    return fig
+
+
+def plot_coverage_curves(evaluations: Mapping[str, Evaluation], coverage: float = 0.9):
+    """Coverage after each action of every episode, one panel per method, `coverage` dashed (the
+    level `tables.smoothing_rows` counts to). A method that smooths climbs fast and stays up until
+    its folds halve the coverage; one that does not wanders below the line."""
+    import matplotlib.pyplot as plt
+
+    shown = {m: e for m, e in evaluations.items() if e.records}
+    if not shown:
+        raise ValueError("no evaluation with episodes to plot")
+    fig, axes = plt.subplots(1, len(shown), figsize=(3.2 * len(shown), 2.8), sharey=True, squeeze=False)
+    for ax, (method, e) in zip(axes[0], shown.items()):
+        for r in e.records:
+            ax.plot([s.coverage for s in r.steps], color="tab:green" if r.success else "tab:red", alpha=0.5, lw=1)
+        ax.axhline(coverage, color="k", ls="--", lw=0.8)
+        ax.set_title(METHOD_LABELS.get(method, method))
+        ax.set_xlabel("action")
+    axes[0, 0].set_ylabel("coverage")
+    fig.suptitle("coverage over each episode (green: success, red: failure)", fontsize=10)
     fig.tight_layout()
     return fig

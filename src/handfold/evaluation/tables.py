@@ -128,3 +128,45 @@ def format_table(rows: Sequence[dict], isc: bool = True) -> str:
             cells += [_number(r["isc"]), _number(r["paper_isc"])]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def smoothing_rows(evaluations: Mapping[str, object], coverage: float = 0.9) -> list[dict]:
+    """How each method smooths a crumpled cloth: per method, over the actions an episode takes
+    before its coverage first reaches `coverage` (all of them when it never does), the mean coverage
+    gained per action and the share of actions that lose more than 0.02; and how many episodes reach
+    `coverage`, after how many actions (median). A method that folds before the cloth is smooth
+    shows up here as a loss. This is where the full task is won or lost: folding starts from a
+    smooth cloth."""
+    rows = []
+    for method, e in evaluations.items():
+        gains, reached = [], []
+        for r in e.records:
+            cov = [s.coverage for s in r.steps]
+            hit = next((k for k, c in enumerate(cov) if c >= coverage), None)
+            end = len(cov) - 1 if hit is None else hit
+            gains += [b - a for a, b in zip(cov[:end], cov[1:end + 1])]
+            if hit is not None:
+                reached.append(hit)
+        n = len(e.records)
+        rows.append({"method": method, "label": e.label, "episodes": n, "coverage": coverage,
+                     "actions": len(gains), "gain_per_action": sum(gains) / len(gains) if gains else None,
+                     "losing_share": sum(g < -0.02 for g in gains) / len(gains) if gains else None,
+                     "reached": len(reached),
+                     "median_actions_to_reach": sorted(reached)[(len(reached) - 1) // 2] if reached else None})
+    return rows
+
+
+def format_smoothing(rows: Sequence[dict]) -> str:
+    """A Markdown table of `smoothing_rows`."""
+    if not rows:
+        return ""
+    c = rows[0]["coverage"]
+    head = ["method", f"coverage gained per action (until {c:g})", "actions losing > 0.02",
+            f"episodes reaching {c:g}", "actions to reach it (median)"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        share = "–" if r["losing_share"] is None else f"{r['losing_share']:.2f}"
+        lines.append("| " + " | ".join([r["label"], _number(r["gain_per_action"]), share,
+                                         f"{r['reached']}/{r['episodes']}",
+                                         _count(r["median_actions_to_reach"])]) + " |")
+    return "\n".join(lines)
