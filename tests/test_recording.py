@@ -118,6 +118,19 @@ def test_streamed_frames_are_the_recordings_and_bad_videos_fail_clearly(tmp_path
     assert len(list(itertools.islice(frames, 3))) == 3
     frames.close()
     assert not any(t.name.startswith("decode") for t in threading.enumerate())
+    meta = tmp_path / "rec" / "recording.json"
+    info = json.loads(meta.read_text())
+    meta.write_text(json.dumps({**info, "frames": 13}))  # a video shorter than the recording says
+    with pytest.raises(RecordingError, match="13"):
+        list(stream_video(tmp_path / "rec"))
+    assert len(list(itertools.islice(stream_video(tmp_path / "rec"), 5))) == 5  # the first frames are fine
+    meta.write_text(json.dumps(info))
+    cam = tmp_path / "rec" / "camera.json"
+    camera = json.loads(cam.read_text())
+    cam.write_text(json.dumps({**camera, "width": 640}))
+    with pytest.raises(RecordingError, match="camera.json says 640x48"):
+        stream_video(tmp_path / "rec")
+    cam.write_text(json.dumps(camera))
     (tmp_path / "rec" / "rgb.mp4").write_bytes(b"not a video at all" * 10)
     with pytest.raises(RecordingError, match="rgb.mp4"):
         list(stream_video(tmp_path / "rec"))

@@ -166,6 +166,11 @@ def test_track_cli(tmp_path):
     assert json.loads(out.read_text())["config"]["mirror"] is False
 
 
+def test_track_recording_needs_a_positive_frame_count(tmp_path):
+    with pytest.raises(ValueError, match="max_frames"):
+        track_recording(tmp_path, max_frames=0)
+
+
 def test_track_cli_bad_input(tmp_path):
     done = subprocess.run([sys.executable, "-m", "handfold", "track", str(tmp_path / "nothing")],
                           capture_output=True, text=True)

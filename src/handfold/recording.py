@@ -33,6 +33,7 @@ import queue
 import shutil
 import tempfile
 import threading
+import weakref
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
@@ -325,13 +326,16 @@ class VideoStream:
     frame count the container states (for progress bars), 0 when it states none.
     """
 
-    def __init__(self, path: str | Path, ahead: int = 16) -> None:
+    def __init__(self, path: str | Path, ahead: int = 16, expected_frames: int | None = None) -> None:
         self.path = Path(path)
         cap = _open_capture(self.path)
         count = cap.get(cv2.CAP_PROP_FRAME_COUNT)
+        #: (width, height) the container states
+        self.frame_size = (int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)))
         cap.release()
         self._len = int(count) if count and math.isfinite(count) and count > 0 else 0
         self.ahead = ahead
+        self.expected_frames = expected_frames
 
     def __len__(self) -> int:
         return self._len
@@ -363,8 +367,19 @@ class VideoStream:
             finally:
                 frames.put(end)
 
+        def halt() -> None:
+            stop.set()
+            while thread.is_alive():  # unblock a decoder waiting on a full queue
+                try:
+                    frames.get(timeout=0.1)
+                except queue.Empty:
+                    pass
+            thread.join()
+
         thread = threading.Thread(target=decode, name=f"decode {self.path.name}", daemon=True)
         thread.start()
+        # a stream left half-read is halted at exit too: a decoder killed inside OpenCV aborts the process
+        halt_once = weakref.finalize(thread, halt)
         count = 0
         try:
             while (item := frames.get()) is not end:
@@ -374,28 +389,37 @@ class VideoStream:
                 yield item
             if count == 0:
                 raise RecordingError(f"video {self.path} has no readable frames (corrupt or empty)")
+            if self.expected_frames is not None and count != self.expected_frames:
+                raise RecordingError(f"{self.path} has {count} frames where recording.json says "
+                                     f"{self.expected_frames}: the streams disagree (truncated video?)")
         finally:
-            stop.set()
-            while thread.is_alive():  # unblock a decoder waiting on a full queue
-                try:
-                    frames.get(timeout=0.1)
-                except queue.Empty:
-                    pass
-            thread.join()
+            halt_once()
 
 
 def stream_video(path: str | Path) -> VideoStream:
     """The colour frames of a recording folder (its rgb.mp4) or of a plain video file, streamed.
 
-    A folder must hold camera.json, as any recording; its other streams are not read (tracking
-    needs colour only; `open_recording` reads and cross-checks them all).
+    A folder must hold a valid camera.json whose image size is the video's, and its video must have
+    the frame count recording.json states (checked when the stream ends); the depth and IR streams
+    are not read (tracking needs colour only; `open_recording` reads and cross-checks them all).
     """
     path = Path(path)
-    if path.is_dir():
-        if not (path / "camera.json").exists():
-            raise RecordingError(f"{path} has no camera.json (intrinsics and depth scale are needed)")
-        path = path / "rgb.mp4"
-    return VideoStream(path)
+    if not path.is_dir():
+        return VideoStream(path)
+    cam = path / "camera.json"
+    if not cam.exists():
+        raise RecordingError(f"{path} has no camera.json (intrinsics and depth scale are needed)")
+    try:
+        camera = CameraInfo.from_dict(json.loads(cam.read_text()))
+        meta = path / "recording.json"
+        info = json.loads(meta.read_text()) if meta.exists() else {}
+    except json.JSONDecodeError as err:
+        raise RecordingError(f"{path}: camera.json or recording.json is not valid JSON: {err}") from err
+    stream = VideoStream(path / "rgb.mp4", expected_frames=int(info["frames"]) if "frames" in info else None)
+    if stream.frame_size != (camera.width, camera.height):
+        raise RecordingError(f"{path}: rgb.mp4 is {stream.frame_size[0]}x{stream.frame_size[1]}, camera.json says "
+                             f"{camera.width}x{camera.height}")
+    return stream
 
 
 class VideoFrames:

@@ -63,8 +63,8 @@ class TrackerConfig:
     are averaged. Its hand model reads a right hand in the mirror as a left one, so the two readings
     err differently: on the 20 benchmark recordings a pinch the plain reading took as open for six
     frames, and another one the mirrored reading alone misread, were both read right by the average
-    (event recall 0.994 -> 1.0, pick error p90 1.16 -> 0.93 cm). On 2 cores, with the frames already
-    decoded, it reads 79 against 87 frames/s. A frame where only one reading finds a hand takes that
+    (event recall 0.994 -> 1.0, pick error p90 1.16 -> 0.93 cm), at 73 against 91 frames/s end to
+    end on 2 cores (`benchmarks/tracking.py`). A frame where only one reading finds a hand takes that
     reading alone. Mirroring only near a pinch was no faster and placed picks worse (a tracker that
     restarts as the pinch closes); a mirrored tracker looking for one hand, not two, was no faster.
     """
@@ -521,9 +521,11 @@ def track_recording(path: str | Path, config: TrackerConfig | None = None, progr
     """
     from .recording import stream_video
 
+    if max_frames is not None and int(max_frames) < 1:
+        raise ValueError(f"max_frames must be >= 1, got {max_frames}")
     path = Path(path)
     stream = stream_video(path)
-    n = len(stream) or None
+    n = len(stream) or max_frames
     if max_frames is not None and n is not None:
         n = min(n, max_frames)
     frames = iter(stream)

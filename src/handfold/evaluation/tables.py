@@ -8,6 +8,7 @@ what 15 episodes cannot hide: the success rate with its 95% Wilson interval.
 from __future__ import annotations
 
 import math
+import statistics
 from typing import Mapping, Sequence
 
 #: The paper's results (Tables I and II of "Learning Fabric Manipulation from Human Videos" /
@@ -135,8 +136,8 @@ def smoothing_rows(evaluations: Mapping[str, object], coverage: float = 0.9) -> 
     before its coverage first reaches `coverage` (all of them when it never does), the mean coverage
     gained per action and the share of actions that lose more than 0.02; and how many episodes reach
     `coverage`, after how many actions (median). A method that folds before the cloth is smooth
-    shows up here as a loss. This is where the full task is won or lost: folding starts from a
-    smooth cloth."""
+    shows up here as a loss, and an action the world refused as a gain of 0. This is where the full
+    task is won or lost: folding starts from a smooth cloth."""
     rows = []
     for method, e in evaluations.items():
         gains, reached = [], []
@@ -152,7 +153,7 @@ def smoothing_rows(evaluations: Mapping[str, object], coverage: float = 0.9) -> 
                      "actions": len(gains), "gain_per_action": sum(gains) / len(gains) if gains else None,
                      "losing_share": sum(g < -0.02 for g in gains) / len(gains) if gains else None,
                      "reached": len(reached),
-                     "median_actions_to_reach": sorted(reached)[(len(reached) - 1) // 2] if reached else None})
+                     "median_actions_to_reach": statistics.median(reached) if reached else None})
     return rows
 
 
