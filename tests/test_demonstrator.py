@@ -30,8 +30,8 @@ def test_demonstrator_keeps_its_actions_on_the_table(world_factory):
     assert demo.actions_taken >= 2
 
 
-def test_fit_base_recovers_the_square_under_a_folded_corner(world_factory):
-    from handfold.world.demonstrator import fit_base
+def test_the_largest_flat_fit_recovers_the_square_under_a_folded_corner(world_factory):
+    from handfold.world.demonstrator import flat_fits
 
     world = world_factory(3)
     flat = world.sim.flat_state((0.01, -0.02), 0.4, flip=True)
@@ -48,8 +48,9 @@ def test_fit_base_recovers_the_square_under_a_folded_corner(world_factory):
     pos[flap, :2] -= 2 * side[:, None] * normal
     pos[flap, 2] += world.config.cloth.thickness
     cfg = world.config
-    target = fit_base(topo.rest_xy, topo.grid_shape, pos, world.faces,
-                      world.sim.radius + 0.5 * cfg.cloth.thickness, cfg.table.half - 0.01)
+    fits = flat_fits(topo.rest_xy, topo.grid_shape, pos, world.faces,
+                     world.sim.radius + 0.5 * cfg.cloth.thickness, cfg.table.half - 0.01)
+    target = fits[0][1] if fits else None
     assert target is not None
     assert np.abs(target - flat.positions[:, :2]).max() < 1e-6
 

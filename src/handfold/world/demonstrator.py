@@ -117,7 +117,9 @@ def flat_fits(rest_xy: np.ndarray, grid_shape: tuple[int, int], positions: np.nd
               floor: float, margin: float, min_patch: int = 12) -> list[tuple[int, np.ndarray]]:
     """Flat targets that keep a flat, bottom-layer patch of the cloth where it lies, largest first.
 
-    For each side up, the largest patch of particles that lie on the table (below `floor`) with
+    A person smoothing a cloth leaves the part that already lies flat on the table alone and moves
+    the flaps folded over it (their faces are turned over) and the bunched parts back into the square
+    that patch belongs to. For each side up, the largest patch of particles that lie on the table (below `floor`) with
     their faces that side up (at least `min_patch` of them) gives one target: the flat square
     through that patch (rigidly fitted), shifted to lie within |x|, |y| <= `margin`. Returns
     (patch size, target) pairs, at most one per side, largest patch first.
@@ -142,18 +144,6 @@ def flat_fits(rest_xy: np.ndarray, grid_shape: tuple[int, int], positions: np.nd
         lo, hi = target.min(axis=0), target.max(axis=0)
         fits.append((int(sizes[k - 1]), target + np.clip(0.0, -margin - lo, margin - hi)))
     return sorted(fits, key=lambda f: -f[0])
-
-
-def fit_base(rest_xy: np.ndarray, grid_shape: tuple[int, int], positions: np.ndarray, faces: np.ndarray,
-             floor: float, margin: float) -> np.ndarray | None:
-    """Flat target that keeps the cloth's largest flat, bottom-layer, same-side-up patch where it lies.
-
-    A person smoothing a cloth leaves the part that already lies flat on the table alone and moves
-    the flaps folded over it (their faces are turned over) and the bunched parts back into the square
-    that patch belongs to. Returns None when no such patch exists.
-    """
-    fits = flat_fits(rest_xy, grid_shape, positions, faces, floor, margin)
-    return fits[0][1] if fits else None
 
 
 def top_down_mask(positions: np.ndarray, faces: np.ndarray, pixel: float = 0.0025, half: float = 0.2) -> np.ndarray:
