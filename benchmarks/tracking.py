@@ -56,7 +56,7 @@ def record_fresh(out: Path, n: int) -> list[Path]:
 
 def evaluate(folder: Path, config, overlap: float, track=None) -> dict:
     """Track one recording (or reuse `track`) and compare with its ground truth."""
-    from handfold.recording import CameraInfo, load_ground_truth
+    from handfold.recording import load_ground_truth, read_metadata
     from handfold.tracking import bridge_gaps, extract_episode, track_recording
 
     start = time.perf_counter()  # what `handfold track` does: stream the colour video and track it
@@ -69,7 +69,7 @@ def evaluate(folder: Path, config, overlap: float, track=None) -> dict:
             episode = extract_episode(track, config, recording=str(folder))
     seconds = time.perf_counter() - start
     gt = load_ground_truth(folder)
-    camera = CameraInfo.from_dict(json.loads((folder / "camera.json").read_text())).to_camera()
+    camera = read_metadata(folder)[0].to_camera()
     still = np.array([c == "1" for c in gt["still_frames"]])
     used, matches = set(), []
     for a in gt["actions"]:

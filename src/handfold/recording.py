@@ -138,6 +138,22 @@ def write_camera_json(folder: Path, info: CameraInfo) -> None:
     write_json_atomic(Path(folder) / "camera.json", info.to_dict())
 
 
+def _read_json(path: Path) -> dict:
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise RecordingError(f"{path} is not valid JSON: {err}") from err
+
+
+def read_metadata(folder: str | Path) -> tuple[CameraInfo, dict]:
+    """A recording folder's camera.json (required) and recording.json ({} when there is none)."""
+    folder = Path(folder)
+    cam, meta = folder / "camera.json", folder / "recording.json"
+    if not cam.exists():
+        raise RecordingError(f"{folder} has no camera.json (intrinsics and depth scale are needed)")
+    return CameraInfo.from_dict(_read_json(cam)), _read_json(meta) if meta.exists() else {}
+
+
 # ---------------------------------------------------------------------- writer
 class _VideoEncoder:
     """H.264 (libx264, through imageio-ffmpeg's bundled ffmpeg) video writer; OpenCV reads it back."""
@@ -406,15 +422,7 @@ def stream_video(path: str | Path) -> VideoStream:
     path = Path(path)
     if not path.is_dir():
         return VideoStream(path)
-    cam = path / "camera.json"
-    if not cam.exists():
-        raise RecordingError(f"{path} has no camera.json (intrinsics and depth scale are needed)")
-    try:
-        camera = CameraInfo.from_dict(json.loads(cam.read_text()))
-        meta = path / "recording.json"
-        info = json.loads(meta.read_text()) if meta.exists() else {}
-    except json.JSONDecodeError as err:
-        raise RecordingError(f"{path}: camera.json or recording.json is not valid JSON: {err}") from err
+    camera, info = read_metadata(path)
     stream = VideoStream(path / "rgb.mp4", expected_frames=int(info["frames"]) if "frames" in info else None)
     if stream.frame_size != (camera.width, camera.height):
         raise RecordingError(f"{path}: rgb.mp4 is {stream.frame_size[0]}x{stream.frame_size[1]}, camera.json says "
@@ -452,15 +460,7 @@ class Recording:
         self.path = Path(path)
         if not self.path.is_dir():
             raise RecordingError(f"{self.path} is not a recording folder (no such directory)")
-        cam = self.path / "camera.json"
-        if not cam.exists():
-            raise RecordingError(f"{self.path} has no camera.json (intrinsics and depth scale are needed)")
-        try:
-            self.camera = CameraInfo.from_dict(json.loads(cam.read_text()))
-        except json.JSONDecodeError as err:
-            raise RecordingError(f"{cam} is not valid JSON: {err}") from err
-        meta = self.path / "recording.json"
-        self.info = json.loads(meta.read_text()) if meta.exists() else {}
+        self.camera, self.info = read_metadata(self.path)
         self.rgb, _ = _read_video(self.path / "rgb.mp4")
         self.depth_units = self._load_depth()
         ir_path = self.path / "ir.mp4"
