@@ -11,10 +11,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from handfold.evaluation import (PAPER_RESULTS, EpisodeRecord, EpisodeSpec, Evaluation, StepRecord,  # noqa: E402
-                                 ablations, episode_seed, episode_specs, evaluate, evaluate_protocol, format_smoothing,
-                                 format_table, initial_state, load_evaluation, load_policy, load_protocol,
-                                 resolve_checkpoint, run_episode, run_episodes, save_evaluation, save_protocol,
+from handfold.evaluation import (PAPER_METHODS, PAPER_RESULTS, EpisodeRecord, EpisodeSpec, Evaluation,  # noqa: E402
+                                 StepRecord, ablations, action_phases, default_checkpoint, episode_seed,
+                                 format_human_pick_rows, human_pick_rows, make_actor, episode_specs, evaluate, evaluate_protocol, format_smoothing,
+                                 format_place_rows, format_table, initial_state, load_evaluation, load_policy,
+                                 load_protocol, place_given_pick, place_rows, resolve_checkpoint, run_episode, run_episodes, save_evaluation, save_protocol,
                                  smoothing_rows, table_rows, wilson_interval)
 from handfold.models import CheckpointError, ModelConfig, build_model, save_checkpoint  # noqa: E402
 from handfold.world import ClothWorld  # noqa: E402
@@ -64,6 +65,37 @@ def test_learned_methods_run_from_a_checkpoint(tmp_path):
         ckpt = _checkpoint(tmp_path, method)
         record = run_episode(EpisodeSpec(method, "smooth", 0, 0, steps=1, checkpoint=ckpt))
         assert record.actions == 1 and len(record.steps[1].action["pick_px"]) == 2
+
+
+def test_human_pick_takes_the_demonstrators_pick_and_the_networks_place(tmp_path):
+    assert default_checkpoint("human_pick") == Path("data/checkpoints/picktoplace.pt")
+    assert "human_pick" not in PAPER_METHODS
+    with pytest.raises(CheckpointError):  # it loads a PickToPlace network, not the baseline's
+        resolve_checkpoint("human_pick", _checkpoint(tmp_path, "pickplace"))
+    ckpt = _checkpoint(tmp_path, "picktoplace")
+    record = run_episode(EpisodeSpec("human_pick", "smooth", 0, 0, steps=3, checkpoint=ckpt))
+    human = run_episode(EpisodeSpec("human", "smooth", 0, 0, steps=3))
+    actions = [s.action for s in record.steps[1:]]
+    # the demonstrator folds a smooth cloth twice and then stops, whatever the places did
+    assert [a["phase"] for a in actions] == ["fold1", "fold2"] and record.stopped is not None
+    first, intended = actions[0], human.steps[1].action
+    assert first["human_place_xy"] == intended["place_xy"]  # the same plan, on the same cloth
+    assert np.linalg.norm(np.subtract(first["pick_xy"], intended["pick_xy"])) < 0.02  # seen through the camera
+    assert first["pick_snap_px"] < 3.0
+    # the place executed is the (untrained) network's, not the demonstrator's
+    assert np.linalg.norm(np.subtract(first["place_xy"], intended["place_xy"])) > 0.02
+    assert record.steps[1].coverage != pytest.approx(human.steps[1].coverage, abs=1e-3)
+    rows = human_pick_rows(Evaluation("human_pick", "smooth", [record], 1, (0,), 3))
+    assert [(r["phase"], r["actions"]) for r in rows] == [("fold1", 1), ("fold2", 1)]
+    gap = np.linalg.norm(np.subtract(first["place_px"], first["human_place_px"]))
+    assert rows[0]["place_gap_px"] == pytest.approx(gap) and rows[0]["within"] == float(gap <= 3.0)
+    assert format_human_pick_rows(rows).count("\n") == 3
+    with pytest.raises(ValueError, match="human_pick"):
+        human_pick_rows(Evaluation("human", "smooth", [human], 1, (0,), 3))
+    world = ClothWorld(seed=0)
+    actor = make_actor("human_pick", world, 0, 3, ckpt)
+    with pytest.raises(ValueError, match="the world it was made for"):
+        actor.act(ClothWorld(seed=0))
 
 
 def test_same_seeds_give_the_same_json_serial_and_parallel(tmp_path):
@@ -258,3 +290,63 @@ def test_variants_are_one_parameter_away(tmp_path):
     assert [e["name"] for e in manifest["episodes"]] == ["episode_000", "episode_014"]
     assert manifest["config"]["augment"]["factor"] == 1
     assert manifest["counts"]["train"]["samples"] == manifest["counts"]["train"]["actions"] > 0
+
+
+# ----------------------------------------------------------------- diagnostics
+def test_phases_are_read_off_the_steps_of_a_demonstration():
+    # episode of 5 steps with all kept, and one of 4 whose last step (fold2) was dropped
+    assert action_phases([0, 3, 4, 0, 2], [5, 5, 5, 4, 4]) == ["smooth", "fold1", "fold2", "smooth", "fold1"]
+    assert action_phases([], []) == []
+    with pytest.raises(ValueError, match="outside"):
+        action_phases([5], [5])
+    with pytest.raises(ValueError, match="one episode length per action"):
+        action_phases([0, 1], [3])
+
+
+def test_place_given_pick_rows_and_their_summary(tmp_path):
+    from handfold.dataset import AugmentConfig, DatasetConfig, build_dataset, load_dataset
+    from handfold.evaluation import figures
+    from handfold.models import load_checkpoint
+    from handfold.policy import Policy
+
+    files = sorted(Path("data/episodes").glob("*.json"))[:3]
+    build_dataset(files, tmp_path / "ds", DatasetConfig(validation=1, augment=AugmentConfig(factor=2)), progress=False)
+    ckpt = _checkpoint(tmp_path, "picktoplace")
+    with pytest.warns(UserWarning, match="content hash"):  # an untrained checkpoint knows no dataset
+        rows = place_given_pick(ckpt, tmp_path / "ds", pickplace=_checkpoint(tmp_path, "pickplace"), progress=False)
+    stored = load_dataset(tmp_path / "ds")
+    assert len(rows) == stored.manifest["counts"]["train"]["actions"] + stored.manifest["counts"]["validation"]["actions"]
+    policy = Policy(load_checkpoint(ckpt, "picktoplace")[0], search="exhaustive")
+    lengths = {e["name"]: e["steps"] for e in stored.manifest["episodes"]}
+    for r in rows:
+        arrays = stored[r["split"]]
+        i = r["sample"]
+        np.testing.assert_array_equal(arrays["augmentation"][i][:6], [0, 0, 0, 1, 1, 0])  # the original sample
+        place = policy.place_given(arrays["observation"][i].astype(np.float32), np.rint(arrays["pick"][i]),
+                                   arrays["mask"][i]).place
+        assert r["place_error_px"] == pytest.approx(float(np.linalg.norm(place - arrays["place"][i])))
+        assert r["phase"] == {1: "fold2", 2: "fold1"}.get(lengths[r["episode"]] - r["step"], "smooth")
+    assert {r["phase"] for r in rows} == {"smooth", "fold1", "fold2"}
+    summary = place_rows(rows)
+    assert sum(s["actions"] for s in summary) == len(rows)
+    table = format_place_rows(summary)
+    assert table.count("\n") == len(summary) + 1 and "Pick+Place" in table
+    with pytest.warns(UserWarning):
+        assert len(place_given_pick(ckpt, tmp_path / "ds", limit=1, progress=False)) == 2
+    fig = figures.plot_place_given_pick(ckpt, tmp_path / "ds", rows)
+    assert len(fig.axes) == 2 * len({r["phase"] for r in rows if r["split"] == "validation"})
+    plt.close(fig)
+    with pytest.raises(CheckpointError):
+        place_given_pick(_checkpoint(tmp_path, "pickplace"), tmp_path / "ds")
+    with pytest.raises(ValueError, match="limit"):
+        place_given_pick(ckpt, tmp_path / "ds", limit=0)
+
+
+def test_place_rows_take_medians_per_split_and_phase():
+    rows = [{"split": "train", "phase": p, "move_px": m, "place_error_px": e, "within": e <= 3, "pick_score": 0.5,
+             "share_above": s} for p, m, e, s in (("smooth", 4, 1, 0.0), ("smooth", 8, 9, 0.5), ("smooth", 6, 2, 0.1),
+                                                  ("fold2", 40, 2, 0.0))]
+    summary = place_rows(rows)
+    assert [(s["phase"], s["actions"]) for s in summary] == [("smooth", 3), ("fold2", 1)]
+    assert summary[0]["place_error_px"] == 2 and summary[0]["within"] == pytest.approx(2 / 3)
+    assert summary[0]["move_px"] == 6 and summary[0]["share_above"] == pytest.approx(0.1)

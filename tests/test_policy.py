@@ -218,3 +218,22 @@ def test_mask_edge_is_the_outline():
     assert band.sum() == 36 + 28 + 9
     with pytest.raises(ValueError, match="width"):
         mask_edge(mask, 0)
+
+
+def test_place_given_a_pick_is_that_picks_row_of_the_exhaustive_search():
+    model = _random_model(4)
+    depth, mask = _cloth(4)
+    policy = Policy(model, search="exhaustive")
+    full = policy.decide(depth, mask)
+    given = policy.place_given(depth, full.pick, mask)
+    assert np.array_equal(given.pick, full.pick) and np.array_equal(given.place, full.place)
+    other = candidate_picks(mask)[0]
+    elsewhere = policy.place_given(depth, other + 0.3, mask)  # continuous pixels are rounded
+    assert np.array_equal(elsewhere.pick, other)
+    assert elsewhere.score == pytest.approx(float(full.pick_scores[other[1], other[0]]), rel=1e-5)
+    assert elsewhere.place_map.max() == pytest.approx(elsewhere.score)
+    off = np.argwhere(~mask)[0][::-1]
+    with pytest.raises(ValueError, match="off the cloth"):
+        policy.place_given(depth, off, mask)
+    with pytest.raises(ValueError, match="inside the 64x64"):
+        policy.place_given(depth, (70, 3), mask)

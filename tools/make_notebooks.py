@@ -793,7 +793,8 @@ reproduces its Tables I and II:
 5. a gallery of initial and best states per method;
 6. the baseline's typical failure, a pick and a place that do not correspond, next to PickToPlace's
    choice on the same observation;
-7. what the comparison shows about conditioning the place on the pick.
+7. what the comparison shows about conditioning the place on the pick;
+8. where PickToPlace falls short: its place prediction, given the demonstrator's own picks.
 
 Methods: **Human** (the scripted demonstrator, the world's stand-in for the paper's person; it is
 privileged: it reads the particles), **PickToPlace**, **Pick+Place**, and **Random** (a random pick
@@ -810,6 +811,11 @@ steps = 15                  # actions per episode (the paper: 15)
 workers = 2                 # episodes run in parallel processes
 seed = 0
 checkpoints = {"picktoplace": "../data/checkpoints/picktoplace.pt", "pickplace": "../data/checkpoints/pickplace.pt"}
+human_pick_runs = 2         # section 8: full-task runs per configuration with the demonstrator's picks (0: skip;
+                            # 5 for all 15 episodes: ~14 min more on 2 cores, past the course's half hour)
+dataset_dir = None          # section 8: None = {output_dir}/dataset (notebook 02), built from `episodes` if missing
+diagnostic_episodes = "../data/episodes/*.json"  # section 8: what the dataset is built from if missing
+diagnostic_actions = None   # section 8: actions per split scored given their demonstrated pick (None: all)
 """),
     ("code", """
 import time
@@ -1003,7 +1009,90 @@ else:
     print("needs both learned methods; left out")
 """),
     ("md", """
-## 8. What the comparison shows
+## 8. Where PickToPlace falls short of the paper
+
+PickToPlace has two halves: a **place** predicted for a pick, and the **pick rule** (the pick
+whose place map peaks highest). Two measurements tell which half fails, and on which moves.
+
+**The demonstrator's pick, the network's place** (the diagnostic method `human_pick`, not one of the
+paper's): in each full-task episode the demonstrator plans its next action on the cloth as it lies,
+the network is given that pick (seen through the camera) and chooses the place. If this does no
+better than PickToPlace, the pick rule is not what loses the task. From the shell:
+`handfold evaluate --method human_pick --task full --runs 5 --json OUT`. It runs several times
+longer than Human: the demonstrator plans every action with its look-ahead, and Human's episodes
+end once its cloth is folded, after a few smoothing moves, where these smooth on for most steps.
+"""),
+    ("code", """
+from handfold.evaluation import evaluate, format_human_pick_rows, human_pick_rows
+
+human_pick = None
+if human_pick_runs and "picktoplace" in checkpoints_used and "full" in results:
+    human_pick = evaluate("human_pick", "full", runs=human_pick_runs, configurations=configurations, steps=steps,
+                          seed=seed, checkpoint=checkpoints_used["picktoplace"], workers=workers)
+    compared = {m: results["full"][m] for m in ("human", "picktoplace") if m in results["full"]}
+    compared["human_pick"] = human_pick
+    display(Markdown(format_table(table_rows(compared, "full"))))
+    display(Markdown(format_human_pick_rows(human_pick_rows(human_pick))))
+else:
+    print("left out (human_pick_runs = 0, no PickToPlace checkpoint, or no full task)")
+"""),
+    ("md", """
+The second table compares, action by action, the network's place with the place the demonstrator
+meant for the same pick on the same cloth, by phase. The demonstrator's smoothing pulls bring a
+particle to where it belongs in the flat square it fits to the cloth; the folds lay a corner on the
+opposite one. Read the last column with it: a pick the network scores near 0 is one it treats as
+a negative (trained towards an empty place map), so the argmax of its map says little; the network
+has learned neither that the pick is good nor where it goes.
+
+**On the demonstrations themselves**: the same question without the closed loop. Every
+demonstrated action of the dataset (its unaugmented observation), training and held-out, gets its
+demonstrated pick; we measure how far the predicted place lands from the demonstrated one, and
+how the pick rule sees that pick (its score, and the share of the cloth's picks scoring higher: a
+share near 0 means the policy would choose it; well above 0, the network treats it as it was taught
+to treat the negative picks). The phase is read off the order of the actions: a demonstration's
+last two are its folds (`handfold.evaluation.diagnostics`). The split into training and held-out
+actions is the checkpoint's only on the dataset it was trained on; a dataset with another content
+hash is warned about. The shipped checkpoint's hash predates a re-tracking of the episodes that
+changed only the recorded frame numbers (`data_note` in `data/checkpoints/picktoplace.json`): its
+observations, masks, picks and places are the ones it was trained on, so that warning is expected.
+"""),
+    ("code", """
+import glob
+
+from handfold.dataset import DatasetConfig, build_dataset, load_dataset
+from handfold.evaluation import WITHIN_PX, format_place_rows, place_given_pick, place_rows
+place_summary = None
+if "picktoplace" in checkpoints_used:
+    target = Path(dataset_dir) if dataset_dir else out / "dataset"
+    if not (target / "manifest.json").exists():
+        build_dataset(sorted(glob.glob(diagnostic_episodes)), target, DatasetConfig(), overwrite=True, progress=True)
+    counts = load_dataset(target).manifest["counts"]
+    print(f"dataset {target}: {counts['train']['actions']} training and {counts['validation']['actions']} "
+          "held-out actions (the shipped checkpoint was trained on notebook 02's default build)")
+    place_results = place_given_pick(checkpoints_used["picktoplace"], target, limit=diagnostic_actions,
+                                     pickplace=checkpoints_used.get("pickplace"))
+    place_summary = place_rows(place_results)
+    display(Markdown(format_place_rows(place_summary)))
+    figures.plot_place_given_pick(checkpoints_used["picktoplace"], target, place_results); plt.show()
+    by = {(r["split"], r["phase"]): r for r in place_summary}
+    for phase in ("smooth", "fold1", "fold2"):
+        if ("train", phase) in by and ("validation", phase) in by:
+            t, v = by["train", phase], by["validation", phase]
+            print(f"{phase:6s}: place within {WITHIN_PX:g} px of the demonstrated one: training {t['within']:.2f}, "
+                  f"held out {v['within']:.2f}; median error {t['place_error_px']:.1f} -> {v['place_error_px']:.1f} px")
+"""),
+    ("md", """
+How to read it. Training rows show what the network fitted; validation rows, demonstrations it
+never saw, show what it learned. A place that generalises for folds but not for smoothing means the
+network learned the fold (a corner onto the opposite corner is visible in the depth image) and
+memorised the smoothing pulls: where a bunched particle belongs depends on which particle it is,
+which the demonstrator reads off the simulation and the 64x64 depth view does not show. With a
+few dozen such pulls in ten demonstrations, nothing general is there to learn. A closed-loop
+`human_pick` no better than PickToPlace then says the same from the other side: even given the
+right pick, the place is wrong, and more so on the states the policy's own moves lead to.
+"""),
+    ("md", """
+## 9. What the comparison shows
 
 Read the tables with their intervals: with 15 episodes a success rate of 13/15 has a 95% interval
 of about [0.62, 0.96], and 2/15 about [0.04, 0.38]; two methods differ only where their intervals
@@ -1045,9 +1134,12 @@ for task in results:
     ("code", """
 summary = protocol_document(results, {
     "parameters": {"methods": methods, "tasks": tasks, "configurations": configurations, "runs": runs,
-                   "smooth_runs": smooth_runs,
+                   "smooth_runs": smooth_runs, "human_pick_runs": human_pick_runs, "diagnostic_actions": diagnostic_actions,
                    "steps": steps, "workers": workers, "seed": seed, "checkpoints": checkpoints_used},
     "wall_s": wall, "paper": PAPER_RESULTS, "first_fold_iou": fold_summary,
+    "human_pick": None if human_pick is None else {k: v for k, v in human_pick.to_dict().items() if k != "records"},
+    "human_pick_phases": None if human_pick is None else human_pick_rows(human_pick),
+    "place_given_pick": place_summary,
     "verdicts": {task: verdict(task) for task in results}})
 write_json_atomic(out / "04_baseline_comparison.json", summary)
 print("wrote", out / "04_baseline_comparison.json")

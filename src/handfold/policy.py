@@ -257,6 +257,27 @@ class Policy:
                 return _decision(picks, best, chosen, k, self.size)
             return self._coarse_to_fine(obs, mask)
 
+    def place_given(self, observation: "Observation | np.ndarray", pick, mask: np.ndarray | None = None) -> Decision:
+        """The place for a pick chosen elsewhere (a demonstrator's, a user's click): the argmax of that
+        pick's place map. `pick` is (x, y) in observation pixels, rounded, and must lie on the mask.
+
+        This is the network's place prediction on its own, without its pick rule: what
+        `handfold.evaluation.diagnostics` and the evaluation's "human_pick" method measure. The
+        decision's `pick_scores` hold only this pick's score.
+        """
+        depth, mask = _as_inputs(observation, mask)
+        if depth.shape != (self.size, self.size):
+            raise ValueError(f"observation must be {self.size}x{self.size}, got {depth.shape}")
+        xy = np.rint(np.asarray(pick, dtype=np.float64)).astype(np.int64).reshape(-1)
+        if xy.shape != (2,) or not (0 <= xy[0] < self.size and 0 <= xy[1] < self.size):
+            raise ValueError(f"pick must be one (x, y) pixel inside the {self.size}x{self.size} observation, got {pick}")
+        if not mask[xy[1], xy[0]]:
+            raise ValueError(f"pick {tuple(int(v) for v in xy)} is off the cloth mask")
+        with torch.inference_mode():
+            obs = torch.from_numpy(depth)[None, None].to(self.device)
+            best, k, chosen = self._score(obs, xy[None])
+        return _decision(xy[None], best, chosen, k, self.size)
+
     def _coarse_to_fine(self, obs: torch.Tensor, mask: np.ndarray) -> Decision:
         picks = candidate_picks(mask)  # row-major, as the exhaustive search, so ties break alike
         index = np.full(mask.shape, -1, np.int64)
@@ -392,10 +413,11 @@ def act_on_frame(policy, frame, camera) -> PolicyAction:
     pick_xy = geometry.to_table(decision.pick, camera, observation)
     place_xy = geometry.to_table(decision.place, camera, observation)
     return PolicyAction(decision, observation, pick_uv, place_uv, pick_xy, place_xy,
-                        _grasp_width(observation, decision, geometry, camera))
+                        decision_grasp_width(observation, decision, geometry, camera))
 
 
-def _grasp_width(observation: Observation, decision: Decision, geometry: ObservationGeometry, camera) -> float:
+def decision_grasp_width(observation: Observation, decision: Decision, geometry: ObservationGeometry,
+                         camera) -> float:
     """The paper's grasp width on the 64x64 mask (imports the cloth world only here)."""
     from .world.actions import paper_grasp_width
 

@@ -11,11 +11,15 @@ The pieces, one job each:
   and how fast each method smooths a crumpled cloth (`smoothing_rows`);
 - `figures`: metrics over an episode, a gallery of initial and best states, the baseline's failure (matplotlib);
 - `ablations`: dataset and training variants one parameter away (negatives, augmentation, ground-truth
-  actions, number of demonstrations), trained and evaluated.
+  actions, number of demonstrations), trained and evaluated;
+- `diagnostics`: the place PickToPlace predicts given the demonstrated pick, per phase, on the
+  training and the held-out demonstrations (where the place prediction holds).
 """
 
-from .methods import (CHECKPOINT_DIR, LEARNED_METHODS, METHOD_LABELS, METHODS, RandomPolicy, check_method,
-                      default_checkpoint, load_policy, make_actor, resolve_checkpoint)
+from .diagnostics import (PHASES, WITHIN_PX, action_phases, format_human_pick_rows, format_place_rows, human_pick_rows,
+                          place_given_pick, place_rows)
+from .methods import (CHECKPOINT_DIR, LEARNED_METHODS, METHOD_LABELS, METHODS, PAPER_METHODS, HumanPickActor,
+                      RandomPolicy, check_method, default_checkpoint, load_policy, make_actor, resolve_checkpoint)
 from .protocol import (DEFAULT_RUNS, DEFAULT_STEPS, SMOOTH_SEED, TASK_LABELS, TASKS, EpisodeRecord, EpisodeSpec,
                        Evaluation, StepRecord, check_task, episode_seed, episode_specs, evaluate, evaluate_protocol,
                        initial_state, load_evaluation, load_protocol, protocol_document, run_episode, run_episodes,
@@ -24,11 +28,12 @@ from .tables import (PAPER_RESULTS, format_smoothing, format_table, smoothing_ro
                      wilson_interval)
 
 __all__ = [
-    "CHECKPOINT_DIR", "DEFAULT_RUNS", "DEFAULT_STEPS", "EpisodeRecord", "EpisodeSpec", "Evaluation", "LEARNED_METHODS",
-    "METHODS", "METHOD_LABELS", "PAPER_RESULTS", "RandomPolicy", "SMOOTH_SEED", "StepRecord", "TASKS", "TASK_LABELS",
-    "check_method", "check_task", "default_checkpoint", "episode_seed", "episode_specs", "evaluate",
-    "evaluate_protocol", "format_smoothing", "format_table", "initial_state", "load_evaluation", "load_policy", "load_protocol",
-    "make_actor", "protocol_document", "resolve_checkpoint", "run_episode", "run_episodes", "save_evaluation",
-    "save_protocol", "smoothing_rows", "summarize", "table_rows",
-    "task_configurations", "wilson_interval",
+    "CHECKPOINT_DIR", "DEFAULT_RUNS", "DEFAULT_STEPS", "EpisodeRecord", "EpisodeSpec", "Evaluation", "HumanPickActor",
+    "LEARNED_METHODS", "METHODS", "METHOD_LABELS", "PAPER_METHODS", "PAPER_RESULTS", "PHASES", "RandomPolicy",
+    "SMOOTH_SEED", "StepRecord", "TASKS", "TASK_LABELS", "WITHIN_PX", "action_phases", "check_method", "check_task",
+    "default_checkpoint", "episode_seed", "episode_specs", "evaluate", "evaluate_protocol", "format_human_pick_rows",
+    "format_place_rows", "format_smoothing", "format_table", "human_pick_rows", "initial_state", "load_evaluation",
+    "load_policy", "load_protocol", "make_actor", "place_given_pick", "place_rows", "protocol_document",
+    "resolve_checkpoint", "run_episode", "run_episodes", "save_evaluation", "save_protocol", "smoothing_rows",
+    "summarize", "table_rows", "task_configurations", "wilson_interval",
 ]

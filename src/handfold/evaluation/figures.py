@@ -8,7 +8,9 @@
 - `plot_correspondence`: the Pick+Place baseline's pick and place maps next to PickToPlace's pick
   scores and the place map of its chosen pick, on one observation (the paper's failure figure);
 - `plot_coverage_curves`: every episode's coverage over its actions, one panel per method (how fast,
-  and how surely, each one smooths a crumpled cloth before folding).
+  and how surely, each one smooths a crumpled cloth before folding);
+- `plot_place_given_pick`: PickToPlace's place map for demonstrated picks of held-out
+  demonstrations, the demonstrated and the predicted place marked (`diagnostics.place_given_pick`).
 
 `success_and_failure`, `best_episode` and `first_fold_examples` choose what to show.
 """
@@ -202,5 +204,44 @@ def plot_coverage_curves(evaluations: Mapping[str, Evaluation], coverage: float 
         ax.set_xlabel("action")
     axes[0, 0].set_ylabel("coverage")
     fig.suptitle("coverage over each episode (green: success, red: failure)", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def plot_place_given_pick(checkpoint, dataset, rows: Sequence[dict], split: str = "validation"):
+    """For each phase, the action of `split` whose place error is the phase's median (rows of
+    `diagnostics.place_given_pick`): the observation, and the network's place map for the
+    demonstrated pick (cyan triangle), the demonstrated place (green circle) and the predicted one
+    (red cross)."""
+    import matplotlib.pyplot as plt
+
+    from ..dataset import load_dataset
+    from ..models import load_checkpoint
+    from ..policy import Policy
+    from .diagnostics import PHASES
+
+    chosen = []
+    for phase in PHASES:
+        mine = sorted((r for r in rows if r["split"] == split and r["phase"] == phase),
+                      key=lambda r: r["place_error_px"])
+        if mine:
+            chosen.append(mine[(len(mine) - 1) // 2])
+    if not chosen:
+        raise ValueError(f"no rows of split {split!r} to show")
+    arrays = load_dataset(dataset)[split]
+    policy = Policy(load_checkpoint(checkpoint, "picktoplace")[0], search="exhaustive")
+    fig, ax = plt.subplots(2, len(chosen), figsize=(3.2 * len(chosen), 6.4), squeeze=False)
+    for col, r in enumerate(chosen):
+        i = r["sample"]
+        depth, mask = arrays["observation"][i].astype(np.float32), arrays["mask"][i]
+        pick, place = arrays["pick"][i], arrays["place"][i]
+        decision = policy.place_given(depth, np.rint(pick), mask)
+        _panel(ax[0, col], depth, mask, f"{r['episode']} step {r['step']} ({r['phase']})", pick, place, cmap="viridis")
+        _panel(ax[1, col], decision.place_map, mask,
+               f"place map given the pick · error {r['place_error_px']:.1f} px", pick=decision.pick)
+        ax[1, col].plot(*place, "o", color="lime", ms=9, mfc="none", mew=2)
+        ax[1, col].plot(*decision.place, "rx", ms=9, mew=2)
+    fig.suptitle(f"{split}: the demonstrated pick and place (top), the network's place for that pick (bottom)",
+                 fontsize=10)
     fig.tight_layout()
     return fig

@@ -9,6 +9,11 @@ executes it, and returns what it did as a JSON-able dict (None once the method h
   camera's frame, through the dataset's observation function, exactly as at training time.
 - **Random** is the floor: a uniformly random pick on the cloth mask and a uniformly random place in
   the workspace (64x64 observation pixels), mapped to the table as the learned policies' are.
+- **human_pick** is a diagnostic, not one of the paper's methods (`PAPER_METHODS`): the demonstrator
+  chooses the pick it would make on the cloth as it lies, and PickToPlace's network chooses the
+  place for that pick from the camera frame (`Policy.place_given`). It separates the two halves of
+  PickToPlace: if the full task still fails with the demonstrator's picks, the place prediction is
+  what falls short, not the rule that picks.
 
 Learned methods load their checkpoint with `handfold.models.load_checkpoint` (weights only).
 """
@@ -16,18 +21,25 @@ Learned methods load their checkpoint with `handfold.models.load_checkpoint` (we
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..dataset import OBSERVATION_SIZE, Observation
 from ..world import ClothWorld, ScriptedDemonstrator
 
+if TYPE_CHECKING:  # the policy module imports torch; methods import it only for learned methods
+    from ..policy import Policy
+
 #: Method names, in the order tables list them.
-METHODS = ("human", "picktoplace", "pickplace", "random")
+METHODS = ("human", "picktoplace", "pickplace", "random", "human_pick")
+#: The methods of the paper's tables (and Random, the floor): what the protocol runs by default.
+PAPER_METHODS = ("human", "picktoplace", "pickplace", "random")
 #: How the paper (and the tables) name each method.
-METHOD_LABELS = {"human": "Human", "picktoplace": "PickToPlace", "pickplace": "Pick+Place", "random": "Random"}
+METHOD_LABELS = {"human": "Human", "picktoplace": "PickToPlace", "pickplace": "Pick+Place", "random": "Random",
+                 "human_pick": "Human pick + PickToPlace place"}
 #: Learned method -> the checkpoint architecture it loads.
-LEARNED_METHODS = {"picktoplace": "picktoplace", "pickplace": "pickplace"}
+LEARNED_METHODS = {"picktoplace": "picktoplace", "pickplace": "pickplace", "human_pick": "picktoplace"}
 #: Where the shipped checkpoints live, relative to the repository root.
 CHECKPOINT_DIR = Path("data/checkpoints")
 
@@ -40,10 +52,10 @@ def check_method(method: str) -> str:
 
 
 def default_checkpoint(method: str) -> Path:
-    """The shipped checkpoint of a learned method: data/checkpoints/<method>.pt."""
+    """The shipped checkpoint of a learned method: data/checkpoints/<architecture>.pt."""
     if check_method(method) not in LEARNED_METHODS:
         raise ValueError(f"method {method!r} has no checkpoint; learned methods: {', '.join(LEARNED_METHODS)}")
-    return CHECKPOINT_DIR / f"{method}.pt"
+    return CHECKPOINT_DIR / f"{LEARNED_METHODS[method]}.pt"
 
 
 def resolve_checkpoint(method: str, checkpoint: str | Path | None = None) -> str | None:
@@ -153,6 +165,57 @@ class HumanActor:
                 "grasp_width": float(action.grasp_width), "phase": action.phase}
 
 
+class HumanPickActor:
+    """The "human_pick" diagnostic: the demonstrator's pick, the network's place for it.
+
+    Each step the demonstrator plans its next action on the cloth as it lies (privileged, as Human);
+    its pick is seen through the camera (table point -> camera pixel -> observation pixel, then the
+    nearest pixel of the cloth mask: the point often lies a pixel or two off the mask's edge; the
+    record's `pick_snap_px` says how far), and PickToPlace's network gives the
+    place for that pick. The action is executed as the learned policy's are: both pixels mapped to
+    the table through the observed surface, the paper's grasp width. The demonstrator then counts
+    the action as its own (phase included), so it folds when it would have, and finishes after its
+    second fold.
+    """
+
+    def __init__(self, world: ClothWorld, seed: int, max_actions: int, policy: "Policy") -> None:
+        self.demonstrator = ScriptedDemonstrator(world, seed=seed, max_actions=max_actions)
+        self.policy = policy
+
+    def act(self, world: ClothWorld) -> dict | None:
+        from ..dataset import ObservationGeometry, observe_frame
+        from ..policy import candidate_picks, decision_grasp_width
+
+        demonstrator = self.demonstrator
+        if world is not demonstrator.world:
+            raise ValueError("a HumanPickActor acts only on the world it was made for")
+        intended = demonstrator.next_action()
+        if intended is None:
+            return None
+        camera = world.camera
+        observation = observe_frame(world.render(), camera)
+        geometry = ObservationGeometry.of(camera, self.policy.size)
+        seen = geometry.to_observation(camera.table_to_pixel(intended.pick))
+        on_cloth = candidate_picks(observation.mask)  # raises ValueError for an empty mask
+        nearest = int(np.argmin(np.sum((on_cloth - seen) ** 2, axis=1)))
+        pick_px = on_cloth[nearest]
+        decision = self.policy.place_given(observation, pick_px)
+        pick, pick_clipped = _on_table(world, geometry.to_table(decision.pick, camera, observation))
+        place, place_clipped = _on_table(world, geometry.to_table(decision.place, camera, observation))
+        width = decision_grasp_width(observation, decision, geometry, camera)
+        intended_px = geometry.to_observation(camera.table_to_pixel(intended.place))
+        record = {"pick_xy": pick.tolist(), "place_xy": place.tolist(), "grasp_width": float(width),
+                  "pick_px": [int(v) for v in decision.pick], "place_px": [int(v) for v in decision.place],
+                  "score": float(decision.score), "phase": intended.phase,
+                  "pick_snap_px": float(np.linalg.norm(pick_px - seen)),
+                  "human_place_xy": intended.place.tolist(), "human_place_px": [float(v) for v in intended_px]}
+        if pick_clipped or place_clipped:
+            record["clipped_to_table"] = True
+        world.pick_and_place(pick, place, width)
+        demonstrator.advance(intended)
+        return record
+
+
 def make_actor(method: str, world: ClothWorld, seed: int, max_actions: int, checkpoint: str | None = None):
     """The actor of `method` for one episode on `world` (seeded; `checkpoint` for learned methods)."""
     check_method(method)
@@ -162,4 +225,6 @@ def make_actor(method: str, world: ClothWorld, seed: int, max_actions: int, chec
         return PolicyActor(RandomPolicy(seed))
     if checkpoint is None:
         raise ValueError(f"method {method!r} needs a checkpoint (see resolve_checkpoint)")
+    if method == "human_pick":
+        return HumanPickActor(world, seed, max_actions, load_policy(method, checkpoint))
     return PolicyActor(load_policy(method, checkpoint))

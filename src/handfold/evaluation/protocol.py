@@ -43,7 +43,7 @@ import numpy as np
 
 from ..world import (EVALUATION_SEEDS, ClothState, ClothWorld, Metrics, SimulationError, episode_success,
                      evaluation_configuration, smooth)
-from .methods import METHOD_LABELS, METHODS, check_method, make_actor, resolve_checkpoint
+from .methods import METHOD_LABELS, METHODS, PAPER_METHODS, check_method, make_actor, resolve_checkpoint
 from .tables import wilson_interval
 
 #: Task name -> what it starts from.
@@ -58,8 +58,9 @@ SMOOTH_SEED = 2000
 #: Side (pixels) of the RGB snapshots of the workspace an episode keeps with `keep_images`.
 SNAPSHOT_SIZE = 128
 #: Seconds of one full-task episode per method (one core of a 2-core CPU, the shipped width-8
-#: checkpoints), to start the long ones first.
-_COST = {"human": 20.5, "picktoplace": 10.8, "pickplace": 3.9, "random": 4.8}
+#: checkpoints), to start the long ones first. human_pick: 104 s an episode, two workers on a 2-core
+#: AMD EPYC (the others were measured on an Intel Xeon with AMX).
+_COST = {"human": 20.5, "picktoplace": 10.8, "pickplace": 3.9, "random": 4.8, "human_pick": 100.0}
 FORMAT = "handfold-evaluation"
 PROTOCOL_FORMAT = "handfold-evaluation-protocol"
 VERSION = 1
@@ -429,12 +430,14 @@ def episode_specs(method: str, task: str, runs: int = DEFAULT_RUNS, configuratio
             for c in configurations for r in range(runs)]
 
 
-def evaluate_protocol(methods: Sequence[str] = METHODS, tasks: Sequence[str] = tuple(TASKS),
+def evaluate_protocol(methods: Sequence[str] = PAPER_METHODS, tasks: Sequence[str] = tuple(TASKS),
                       runs: int | Mapping[str, int] = DEFAULT_RUNS,
                       configurations: Sequence[int] | None = None, steps: int = DEFAULT_STEPS, seed: int = 0,
                       checkpoints: dict[str, str | Path] | None = None, workers: int | None = None,
                       progress: bool = True, keep_images: bool = False) -> dict[str, dict[str, Evaluation]]:
     """Every method on every task, all episodes in one pool of workers; task -> method -> Evaluation.
+
+    `methods` default to the paper's (`PAPER_METHODS`); the diagnostic ``human_pick`` is run when named.
 
     `runs`: runs per initial configuration, one number for every task or a task -> runs mapping
     (the smooth task has a single configuration, so it needs more runs for the same interval).

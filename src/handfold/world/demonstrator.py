@@ -258,12 +258,17 @@ class ScriptedDemonstrator:
         if action is None:
             return None
         self.world.pick_and_place(action.pick, action.place, action.grasp_width)
+        self.advance(action)
+        return action
+
+    def advance(self, action: Action) -> None:
+        """Count `action` (planned by `next_action`) as done on the world's cloth, however it was
+        executed: one action fewer left, and after a fold the next phase."""
         self.actions_taken += 1
         if action.phase == "fold1":
             self.phase = "fold2"
         elif action.phase == "fold2":
             self.phase = "done"
-        return action
 
     def _smoothing_action(self, state: ClothState) -> Action:
         cfg = self.world.config
