@@ -1087,9 +1087,10 @@ never saw, show what it learned. A place that generalises for folds but not for 
 network learned the fold (a corner onto the opposite corner is visible in the depth image) and
 memorised the smoothing pulls: where a bunched particle belongs depends on which particle it is,
 which the demonstrator reads off the simulation and the 64x64 depth view does not show. With a
-few dozen such pulls in ten demonstrations, nothing general is there to learn. A closed-loop
-`human_pick` no better than PickToPlace then says the same from the other side: even given the
-right pick, the place is wrong, and more so on the states the policy's own moves lead to.
+few dozen such pulls in ten demonstrations there is little general to learn, and in our runs 35
+demonstrations did no better on the held-out pulls (README, "Where the reproduction stands"). A
+closed-loop `human_pick` no better than PickToPlace then says the same from the other side: even
+given the right pick, the place is wrong, and more so on the states the policy's own moves lead to.
 """),
     ("md", """
 ## 9. What the comparison shows
