@@ -74,11 +74,10 @@ def place_given_pick(checkpoint: str | Path, dataset: str | Path, splits: Sequen
                      limit: int | None = None, pickplace: str | Path | None = None,
                      progress: bool = True) -> list[dict]:
     """One row per demonstrated action (see the module docstring): split, sample (its index in the
-    split), episode name, step, phase,
-    move_px, place_error_px, within, pick_score, share_above, and pickplace_place_error_px with a
-    Pick+Place checkpoint. `limit` keeps the first actions of each split (a quick look). Every
-    cloth pixel is scored for `share_above` (the exhaustive search), about a second per action on a
-    2-core CPU (torch)."""
+    split), episode name, step, phase, move_px, place_error_px, within, pick_score, share_above, and
+    pickplace_place_error_px with a Pick+Place checkpoint. `limit` keeps the first actions of each
+    split (a quick look). Every cloth pixel is scored for `share_above` (the exhaustive search),
+    about a second per action on a 2-core CPU (torch)."""
     import warnings
 
     from tqdm import tqdm
