@@ -82,9 +82,9 @@ def place_given_pick(checkpoint: str | Path, dataset: str | Path, splits: Sequen
 
     from tqdm import tqdm
 
-    from ..dataset import load_dataset
+    from ..dataset import load_dataset, snap_to_mask
     from ..models import load_checkpoint, read_checkpoint
-    from ..policy import PickPlacePolicy, Policy, candidate_picks
+    from ..policy import PickPlacePolicy, Policy
 
     if limit is not None and int(limit) < 1:
         raise ValueError(f"limit must be >= 1, got {limit}")
@@ -109,8 +109,7 @@ def place_given_pick(checkpoint: str | Path, dataset: str | Path, splits: Sequen
             depth = arrays["observation"][i].astype(np.float32)
             mask = arrays["mask"][i]
             pick, place = arrays["pick"][i].astype(np.float64), arrays["place"][i].astype(np.float64)
-            on_cloth = candidate_picks(mask)  # the stored pick lies on the eroded mask; its pixel, to be sure
-            pixel = on_cloth[int(np.argmin(np.sum((on_cloth - np.rint(pick)) ** 2, axis=1)))]
+            pixel, _ = snap_to_mask(np.rint(pick), mask, erosion=0)  # stored picks lie on the mask; to be sure
             decision = policy.place_given(depth, pixel, mask)
             scores = policy.decide(depth, mask).pick_scores[mask]
             row = {"split": split, "sample": int(i), "episode": episodes[int(arrays["action_episode"][action])]["name"],

@@ -215,7 +215,7 @@ def plot_place_given_pick(checkpoint, dataset, rows: Sequence[dict], split: str 
     (red cross)."""
     import matplotlib.pyplot as plt
 
-    from ..dataset import load_dataset
+    from ..dataset import load_dataset, snap_to_mask
     from ..models import load_checkpoint
     from ..policy import Policy
     from .diagnostics import PHASES
@@ -235,7 +235,7 @@ def plot_place_given_pick(checkpoint, dataset, rows: Sequence[dict], split: str 
         i = r["sample"]
         depth, mask = arrays["observation"][i].astype(np.float32), arrays["mask"][i]
         pick, place = arrays["pick"][i], arrays["place"][i]
-        decision = policy.place_given(depth, np.rint(pick), mask)
+        decision = policy.place_given(depth, snap_to_mask(np.rint(pick), mask, erosion=0)[0], mask)  # as the rows
         _panel(ax[0, col], depth, mask, f"{r['episode']} step {r['step']} ({r['phase']})", pick, place, cmap="viridis")
         _panel(ax[1, col], decision.place_map, mask,
                f"place map given the pick · error {r['place_error_px']:.1f} px", pick=decision.pick)

@@ -183,8 +183,8 @@ class HumanPickActor:
         self.policy = policy
 
     def act(self, world: ClothWorld) -> dict | None:
-        from ..dataset import ObservationGeometry, observe_frame
-        from ..policy import candidate_picks, decision_grasp_width
+        from ..dataset import ObservationGeometry, observe_frame, snap_to_mask
+        from ..policy import decision_grasp_width
 
         demonstrator = self.demonstrator
         if world is not demonstrator.world:
@@ -196,9 +196,7 @@ class HumanPickActor:
         observation = observe_frame(world.render(), camera)
         geometry = ObservationGeometry.of(camera, self.policy.size)
         seen = geometry.to_observation(camera.table_to_pixel(intended.pick))
-        on_cloth = candidate_picks(observation.mask)  # raises ValueError for an empty mask
-        nearest = int(np.argmin(np.sum((on_cloth - seen) ** 2, axis=1)))
-        pick_px = on_cloth[nearest]
+        pick_px, snapped = snap_to_mask(seen, observation.mask, erosion=0)  # ValueError for an empty mask
         decision = self.policy.place_given(observation, pick_px)
         pick, pick_clipped = _on_table(world, geometry.to_table(decision.pick, camera, observation))
         place, place_clipped = _on_table(world, geometry.to_table(decision.place, camera, observation))
@@ -207,7 +205,7 @@ class HumanPickActor:
         record = {"pick_xy": pick.tolist(), "place_xy": place.tolist(), "grasp_width": float(width),
                   "pick_px": [int(v) for v in decision.pick], "place_px": [int(v) for v in decision.place],
                   "score": float(decision.score), "phase": intended.phase,
-                  "pick_snap_px": float(np.linalg.norm(pick_px - seen)),
+                  "pick_snap_px": snapped,
                   "human_place_xy": intended.place.tolist(), "human_place_px": [float(v) for v in intended_px]}
         if pick_clipped or place_clipped:
             record["clipped_to_table"] = True
