@@ -350,3 +350,10 @@ def test_place_rows_take_medians_per_split_and_phase():
     assert [(s["phase"], s["actions"]) for s in summary] == [("smooth", 3), ("fold2", 1)]
     assert summary[0]["place_error_px"] == 2 and summary[0]["within"] == pytest.approx(2 / 3)
     assert summary[0]["move_px"] == 6 and summary[0]["share_above"] == pytest.approx(0.1)
+
+
+def test_seeing_method_folds_a_smooth_start_from_frames_and_then_stops():
+    record = run_episode(EpisodeSpec("seeing", "smooth", 0, 0, steps=4))
+    assert [s.action["phase"] for s in record.steps[1:]] == ["fold1", "fold2"]
+    assert record.stopped == "the method finished after 2 actions"
+    assert record.success and record.iou >= 0.8

@@ -105,3 +105,15 @@ def test_bad_output_path(tmp_path):
         record_episode(EpisodeSpec(seed=1, max_actions=1), tmp_path / "taken")
     with pytest.raises(ValueError):
         record_demonstrations(tmp_path / "set", episodes=0)
+
+
+def test_the_seeing_demonstrator_records_and_a_recording_by_another_is_not_reused(tmp_path):
+    from handfold.synthetic.generate import _complete
+
+    with pytest.raises(ValueError, match="demonstrator must be one of"):
+        EpisodeSpec(seed=1, demonstrator="telepath")
+    out = tmp_path / "ep"
+    summary = record_episode(EpisodeSpec(seed=4, max_actions=1, demonstrator="seeing"), out)
+    assert summary["actions"] == 1
+    assert open_recording(out).info["source"]["demonstrator"] == "seeing"
+    assert _complete(out, 4, "seeing") and not _complete(out, 4, "oracle") and not _complete(out, 5, "seeing")

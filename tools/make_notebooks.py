@@ -37,13 +37,14 @@ CLOTH_WORLD = [
 The paper learns from a person folding a 22 x 22 cm fleece on a 40 x 40 cm foam table, watched by an
 overhead RealSense L515. We have neither the cloth nor the camera, so the course runs in a **cloth
 world**: a position-based-dynamics fabric (numba), an overhead camera that renders depth, an IR-like
-intensity image and RGB, and a scripted demonstrator that plays the human.
+intensity image and RGB, and scripted demonstrators that play the human.
 
 This notebook shows:
 1. the camera and what it sees of a crumpled cloth (depth, IR, RGB);
 2. the paper's metrics: coverage (ISC), IoU after best rigid alignment, success;
 3. one demonstration from crumpled to the twice-folded triangle, as a strip of frames;
-4. the same world as a Gymnasium environment.
+4. a demonstrator that acts only on what the camera shows, as a person does;
+5. the same world as a Gymnasium environment.
 """),
     ("parameters", """
 seed = 3            # which crumpled cloth to start from
@@ -119,9 +120,10 @@ show(frame, f"crumpled (seed {seed}): coverage {m.coverage:.2f}, IoU {m.iou:.2f}
     ("md", """
 ## 4. A demonstration
 
-The scripted demonstrator knows where every particle is. It smooths by pulling a visible point of the
-cloth to where it belongs in the best-fitting flat square (trying a few candidates on a copy of the
-cloth, as a person judges by eye), then folds corner to corner twice.
+The privileged demonstrator (`ScriptedDemonstrator`, the *oracle*) knows where every particle is.
+It smooths by pulling a visible point of the cloth to where that very point belongs in the
+best-fitting flat square (trying a few candidates on a copy of the simulation), then folds corner to
+corner twice. It made the shipped recordings.
 """),
     ("code", """
 demo = ScriptedDemonstrator(world, seed=seed, max_actions=max_actions)
@@ -172,6 +174,55 @@ for a in ax: a.axis("off")
 plt.show()
 """),
     ("md", """
+## 4b. A demonstrator that only sees
+
+A learner sees depth and IR images, not particles, so a teacher whose choices depend on particle
+identities cannot be imitated. `SeeingDemonstrator` is handed exactly what the camera gives (the
+depth and IR images of a frame, the camera model and the cloth's size) and never the world. It keeps
+in mind a square of the cloth's size fitted to the outline it sees, pulls the cloth edge into the
+largest uncovered part of that square, and folds once the cloth covers 96% of its area. Below, from
+the same crumpled start: its view (height above the table, the square it aims for, its next pull),
+then both demonstrators' coverage after each action.
+"""),
+    ("code", """
+from handfold.world import SeeingDemonstrator, View
+
+world.set_state(crumpled(world, seed))
+seeing = SeeingDemonstrator.for_world(world, seed=seed, max_actions=max_actions)
+view = View.of(world.render(noise=False))
+mask, height = seeing.grid.read(view)
+first = seeing.decide(view)
+fig, ax = plt.subplots(figsize=(4, 4))
+half = world.config.table.half
+ax.imshow(height * 1000, origin="lower", extent=[-half, half, -half, half], cmap="viridis")
+corners = seeing.square.corners(seeing.width, seeing.length)
+square = np.vstack([corners, corners[:1]])
+ax.plot(square[:, 0], square[:, 1], "w-", lw=1, label="target square")
+ax.annotate("", first.place, first.pick, arrowprops=dict(arrowstyle="->", color="r", lw=2))
+ax.set_title("what it sees: height (mm), its first pull"); ax.legend(loc="lower left", fontsize=7); plt.show()
+
+world.set_state(crumpled(world, seed))
+seeing = SeeingDemonstrator.for_world(world, seed=seed, max_actions=max_actions)
+seen_history = [world.measure()]
+while (action := seeing.step(world)) is not None:
+    seen_history.append(world.measure())
+    print(f"action {len(seen_history) - 1:2d} {action.phase:6s} grasp {action.grasp_width * 1000:4.0f} mm  "
+          f"coverage {seen_history[-1].coverage:.3f}  IoU {seen_history[-1].iou:.3f}")
+seen_best, seen_success = episode_success(seen_history)
+print(f"seeing demonstrator: {len(seen_history) - 1} actions, ISC {max(h.coverage for h in seen_history):.3f}, "
+      f"best IoU {seen_history[seen_best].iou:.3f}, success {seen_success}")
+
+fig, ax = plt.subplots(figsize=(6, 3))
+ax.plot([h.coverage for h in history], "o-", label="privileged (oracle)")
+ax.plot([h.coverage for h in seen_history], "s-", label="seeing")
+ax.set_xlabel("actions"); ax.set_ylabel("coverage"); ax.set_ylim(0, 1.05); ax.legend(); plt.show()
+"""),
+    ("md", """
+Over 50 crumpled starts no recording or evaluation uses, `benchmarks/demonstrator.py` measures how
+often each demonstrator smooths within 10 actions and folds the triangle, and how often the seeing
+demonstrator's action stays the same when the view changes in ways a camera cannot tell apart.
+"""),
+    ("md", """
 ## 5. The same world as a Gymnasium environment
 
 `handfold/ClothFold-v0` takes `[pick_u, pick_v, place_u, place_v]` in camera pixels; the grasp width
@@ -192,7 +243,10 @@ env.close()
 out = Path(output_dir)
 out.mkdir(parents=True, exist_ok=True)
 summary = {"seed": seed, "actions": len(actions), "isc": isc, "best_iou": history[best].iou, "success": success,
-           "steps": [h.to_dict() for h in history], "episode_actions": [a.to_dict() for a in actions]}
+           "steps": [h.to_dict() for h in history], "episode_actions": [a.to_dict() for a in actions],
+           "seeing": {"actions": len(seen_history) - 1, "isc": max(h.coverage for h in seen_history),
+                      "best_iou": seen_history[seen_best].iou, "success": seen_success,
+                      "steps": [h.to_dict() for h in seen_history]}}
 write_json_atomic(out / "00_cloth_world.json", summary, indent=2)
 print("wrote", out / "00_cloth_world.json")
 """),

@@ -23,10 +23,14 @@
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import sys
 import time
 from pathlib import Path
+
+#: The demonstrators `demonstrate` and `synthesize` can run (handfold.synthetic.DEMONSTRATORS).
+DEMONSTRATOR_CHOICES = ("seeing", "oracle")
 
 
 def _course(args: argparse.Namespace) -> int:
@@ -53,21 +57,26 @@ def _course(args: argparse.Namespace) -> int:
 def _demonstrate(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from .world import ClothWorld, ScriptedDemonstrator, crumpled, episode_success
+    from .world import ClothWorld, ScriptedDemonstrator, SeeingDemonstrator, crumpled, episode_success
 
     world = ClothWorld(seed=args.seed)
     world.set_state(crumpled(world, args.seed))
-    demo = ScriptedDemonstrator(world, seed=args.seed, max_actions=args.max_actions)
+    if args.demonstrator == "seeing":
+        step = functools.partial(SeeingDemonstrator.for_world(world, seed=args.seed, max_actions=args.max_actions).step,
+                                 world)
+    else:
+        step = ScriptedDemonstrator(world, seed=args.seed, max_actions=args.max_actions).step
     history = [world.measure()]
     actions = []
     with tqdm(total=args.max_actions, desc="demonstration", unit="action", file=sys.stderr) as bar:
-        while (action := demo.step()) is not None:
+        while (action := step()) is not None:
             actions.append(action.to_dict())
             history.append(world.measure())
             bar.update(1)
     best, success = episode_success(history)
     summary = {
         "seed": args.seed,
+        "demonstrator": args.demonstrator,
         "actions": len(actions),
         "isc": max(h.coverage for h in history),
         "iou": history[best].iou,
@@ -79,7 +88,7 @@ def _demonstrate(args: argparse.Namespace) -> int:
         from .io import write_json_atomic
 
         write_json_atomic(args.json, summary, indent=2)
-    print(json.dumps({k: summary[k] for k in ("seed", "actions", "isc", "iou", "success")}))
+    print(json.dumps({k: summary[k] for k in ("seed", "demonstrator", "actions", "isc", "iou", "success")}))
     return 0
 
 
@@ -88,12 +97,14 @@ def _synthesize(args: argparse.Namespace) -> int:
 
     command = "python -m handfold.synthetic " + " ".join(
         f"--{k.replace('_', '-')} {v}" for k, v in (("episodes", args.episodes), ("seed", args.seed),
-                                                     ("out", args.out), ("max_actions", args.max_actions)))
+                                                     ("out", args.out), ("max_actions", args.max_actions),
+                                                     ("demonstrator", args.demonstrator)))
     if args.validation is not None:
         command += f" --validation {args.validation}"
     try:
         summary = record_demonstrations(args.out, args.episodes, seed=args.seed, validation=args.validation,
                                         max_actions=args.max_actions, workers=args.workers,
+                                        demonstrator=args.demonstrator,
                                         overwrite=args.overwrite, command=command)
     except (ValueError, OSError, RuntimeError) as err:
         print(f"handfold synthesize: {err}", file=sys.stderr)
@@ -273,9 +284,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cell-timeout", type=float, default=3600.0,
                    help="seconds a notebook cell may run before the course stops with an error (0: no limit)")
     p.set_defaults(func=_course)
-    p = sub.add_parser("demonstrate", help="run the scripted demonstrator from a crumpled cloth")
+    p = sub.add_parser("demonstrate", help="run a demonstrator from a crumpled cloth")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--max-actions", type=int, default=15)
+    p.add_argument("--demonstrator", choices=DEMONSTRATOR_CHOICES, default="seeing",
+                   help="seeing: acts on camera frames alone; oracle: the privileged planner that reads the "
+                        "particles and looks ahead (it made the shipped recordings)")
     p.add_argument("--json", help="write the episode (metrics per step, actions) to this file")
     p.set_defaults(func=_demonstrate)
     p = sub.add_parser("synthesize", help="record synthetic rendered-hand demonstration videos")
@@ -286,6 +300,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-actions", type=int, default=15)
     p.add_argument("--workers", type=int, default=1, help="episodes recorded in parallel processes")
     p.add_argument("--overwrite", action="store_true", help="re-record episodes that already exist")
+    p.add_argument("--demonstrator", choices=DEMONSTRATOR_CHOICES, default="oracle",
+                   help="seeing: acts on camera frames alone; oracle: the privileged planner")
     p.set_defaults(func=_synthesize)
     p = sub.add_parser("track", help="track the hand in a recording and extract its pick-and-place actions")
     p.add_argument("recording", help="a recording folder or a plain video file")
@@ -331,7 +347,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--restart", action="store_true", help="ignore CKPT.last.pt and start over")
     p.set_defaults(func=_train)
     p = sub.add_parser("evaluate", help="run a method closed-loop in the cloth world with the paper's protocol")
-    p.add_argument("--method", required=True, help="human, picktoplace, pickplace, random, or the diagnostic human_pick (the demonstrator's pick, PickToPlace's place)")
+    p.add_argument("--method", required=True, help="human, picktoplace, pickplace, random, seeing (the seeing demonstrator), or the diagnostic human_pick (the demonstrator's pick, PickToPlace's place)")
     p.add_argument("--task", default="full", help="full (from the crumpled configurations) or smooth")
     p.add_argument("--runs", type=int, default=5, help="runs per initial configuration")
     p.add_argument("--configurations", type=int, nargs="+", help="full task: which of 0 1 2 (default all)")

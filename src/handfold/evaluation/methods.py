@@ -9,6 +9,10 @@ executes it, and returns what it did as a JSON-able dict (None once the method h
   camera's frame, through the dataset's observation function, exactly as at training time.
 - **Random** is the floor: a uniformly random pick on the cloth mask and a uniformly random place in
   the workspace (64x64 observation pixels), mapped to the table as the learned policies' are.
+- **seeing** is the seeing demonstrator (`handfold.world.SeeingDemonstrator`): a "human" that is
+  handed the camera's frames only (depth and IR), never the particles, so that what it demonstrates
+  can be imitated from the observation. Not yet one of the paper's rows: the shipped recordings and
+  checkpoints were made with the privileged Human.
 - **human_pick** is a diagnostic, not one of the paper's methods (`PAPER_METHODS`): the demonstrator
   chooses the pick it would make on the cloth as it lies, and PickToPlace's network chooses the
   place for that pick from the camera frame (`Policy.place_given`). It separates the two halves of
@@ -26,18 +30,18 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..dataset import OBSERVATION_SIZE, Observation
-from ..world import ClothWorld, ScriptedDemonstrator
+from ..world import ClothWorld, ScriptedDemonstrator, SeeingDemonstrator
 
 if TYPE_CHECKING:  # the policy module imports torch; methods import it only for learned methods
     from ..policy import Policy
 
 #: Method names, in the order tables list them.
-METHODS = ("human", "picktoplace", "pickplace", "random", "human_pick")
+METHODS = ("human", "picktoplace", "pickplace", "random", "human_pick", "seeing")
 #: The methods of the paper's tables (and Random, the floor): what the protocol runs by default.
 PAPER_METHODS = ("human", "picktoplace", "pickplace", "random")
 #: How the paper (and the tables) name each method.
 METHOD_LABELS = {"human": "Human", "picktoplace": "PickToPlace", "pickplace": "Pick+Place", "random": "Random",
-                 "human_pick": "Human pick + PickToPlace place"}
+                 "human_pick": "Human pick + PickToPlace place", "seeing": "Seeing demonstrator"}
 #: Learned method -> the checkpoint architecture it loads.
 LEARNED_METHODS = {"picktoplace": "picktoplace", "pickplace": "pickplace", "human_pick": "picktoplace"}
 #: Where the shipped checkpoints live, relative to the repository root.
@@ -165,6 +169,20 @@ class HumanActor:
                 "grasp_width": float(action.grasp_width), "phase": action.phase}
 
 
+class SeeingActor:
+    """The seeing demonstrator, which decides from a noise-free render of the world's camera alone."""
+
+    def __init__(self, world: ClothWorld, seed: int, max_actions: int) -> None:
+        self.demonstrator = SeeingDemonstrator.for_world(world, seed=seed, max_actions=max_actions)
+
+    def act(self, world: ClothWorld) -> dict | None:
+        action = self.demonstrator.step(world)
+        if action is None:
+            return None
+        return {"pick_xy": action.pick.tolist(), "place_xy": action.place.tolist(),
+                "grasp_width": float(action.grasp_width), "phase": action.phase}
+
+
 class HumanPickActor:
     """The "human_pick" diagnostic: the demonstrator's pick, the network's place for it.
 
@@ -219,6 +237,8 @@ def make_actor(method: str, world: ClothWorld, seed: int, max_actions: int, chec
     check_method(method)
     if method == "human":
         return HumanActor(world, seed, max_actions)
+    if method == "seeing":
+        return SeeingActor(world, seed, max_actions)
     if method == "random":
         return PolicyActor(RandomPolicy(seed))
     if checkpoint is None:

@@ -1,13 +1,15 @@
-"""Record synthetic demonstrations: the scripted demonstrator's actions performed by a rendered hand.
+"""Record synthetic demonstrations: a demonstrator's actions performed by a rendered hand.
 
-One episode: a crumpled cloth (seeded), the demonstrator chooses each action with its privileged
-view, the cloth world executes it, and the choreographer turns it into hand-and-cloth frames that
+One episode: a crumpled cloth (seeded), the demonstrator chooses each action (the seeing
+demonstrator from the camera's frames; the privileged ``oracle`` from the particles), the cloth
+world executes it, and the choreographer turns it into hand-and-cloth frames that
 the overhead camera renders into RGB, depth and IR streams. The ground truth (true pick and place,
 the frames where each pinch closes and opens, the still intervals) goes to `ground_truth.json`.
 """
 
 from __future__ import annotations
 
+import functools
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,7 +19,7 @@ import numpy as np
 
 from ..io import write_json_atomic
 from ..recording import CameraInfo, RecordingWriter
-from ..world import ClothWorld, ScriptedDemonstrator, crumpled, episode_success
+from ..world import ClothWorld, ScriptedDemonstrator, SeeingDemonstrator, crumpled, episode_success
 from ..world.actions import pick_and_place
 from ..world.config import CameraConfig, WorldConfig
 from .choreography import Choreographer, HandState, ScriptFrame, Timing
@@ -27,6 +29,10 @@ from .scene import HandRenderer, compose
 #: The recordings' camera: the world camera at half resolution (320x240), like an L515's
 #: low-resolution depth mode; MediaPipe tracks better at this size (DESIGN.md section 4).
 RECORDING_CAMERA = CameraConfig(image_width=320, image_height=240, fx=300.0, fy=300.0, cx=159.5, cy=119.5)
+#: Who performs the demonstrations: "seeing" (`handfold.world.SeeingDemonstrator`, which acts on
+#: camera frames alone) or "oracle" (`handfold.world.ScriptedDemonstrator`, which reads the particles).
+DEMONSTRATORS = ("seeing", "oracle")
+DEFAULT_DEMONSTRATOR = "oracle"
 #: Simulated substeps between two recorded cloth frames (1/60 s at dt = 1/240 s).
 RECORD_EVERY = 4
 #: The depth stream keeps every third colour frame (5 fps at 15 fps): with lossless storage this
@@ -48,6 +54,11 @@ class EpisodeSpec:
     style: HandStyle | None = None  # None: drawn from the seed
     leave_view: bool = True
     depth_noise: bool = False  # sensor noise defeats lossless compression; augmentation adds it later
+    demonstrator: str = DEFAULT_DEMONSTRATOR  # one of DEMONSTRATORS
+
+    def __post_init__(self) -> None:
+        if self.demonstrator not in DEMONSTRATORS:
+            raise ValueError(f"demonstrator must be one of {DEMONSTRATORS}, got {self.demonstrator!r}")
 
 
 def _gt_point(camera, point3: np.ndarray, table_xy: np.ndarray) -> dict:
@@ -64,7 +75,11 @@ def record_episode(spec: EpisodeSpec, out: str | Path, overwrite: bool = False,
     """
     world = ClothWorld(WorldConfig(camera=spec.camera), seed=spec.seed)
     world.set_state(crumpled(world, spec.seed))
-    demo = ScriptedDemonstrator(world, seed=spec.seed, max_actions=spec.max_actions)
+    if spec.demonstrator == "seeing":
+        seeing = SeeingDemonstrator.for_world(world, seed=spec.seed, max_actions=spec.max_actions)
+        next_step = functools.partial(seeing.step, world)
+    else:
+        next_step = ScriptedDemonstrator(world, seed=spec.seed, max_actions=spec.max_actions).step
     rng = np.random.default_rng([spec.seed, 7])
     style = spec.style or HandStyle.random(rng)
     renderer = HandRenderer(world.camera, style)
@@ -120,7 +135,7 @@ def record_episode(spec: EpisodeSpec, out: str | Path, overwrite: bool = False,
         stills.append(list(still.still_before))
         while True:
             before = world.state.copy()
-            action = demo.step()  # the demonstrator chooses and executes it in the world
+            action = next_step()  # the demonstrator chooses and executes it in the world
             if action is None:
                 break
             after = world.state.positions.copy()
@@ -157,6 +172,7 @@ def record_episode(spec: EpisodeSpec, out: str | Path, overwrite: bool = False,
                                  "than 0.5 mm since the last frame; "
                                  "still_intervals: the scripted pauses between actions")}
         metadata = {"kind": "synthetic", "generator": "handfold.synthetic", "seed": spec.seed,
+                    "demonstrator": spec.demonstrator,
                     "max_actions": spec.max_actions, "timing": spec.timing.to_dict(),
                     "world": world.config.to_dict(), "hand": style.to_dict(),
                     "depth_noise": spec.depth_noise, "leave_view": spec.leave_view}
@@ -175,13 +191,14 @@ def _episode_name(k: int) -> str:
     return f"episode_{k:03d}"
 
 
-def _complete(folder: Path, seed: int) -> bool:
+def _complete(folder: Path, seed: int, demonstrator: str) -> bool:
     meta = folder / "recording.json"
     if not meta.exists():
         return False
     try:
-        return json.loads(meta.read_text())["source"].get("seed") == seed
-    except (ValueError, KeyError):
+        source = json.loads(meta.read_text())["source"]
+        return source.get("seed") == seed and source.get("demonstrator", "oracle") == demonstrator
+    except (ValueError, KeyError, AttributeError):
         return False
 
 
@@ -192,10 +209,11 @@ def _record_one(args: tuple) -> dict:
 
 def record_demonstrations(out: str | Path, episodes: int, seed: int = 0, validation: int | None = None,
                           max_actions: int = 15, workers: int = 1, overwrite: bool = False,
-                          progress: bool = True, command: str | None = None) -> dict:
+                          progress: bool = True, command: str | None = None,
+                          demonstrator: str = DEFAULT_DEMONSTRATOR) -> dict:
     """Record `episodes` demonstrations (seeds `seed`, `seed`+1, ...) into `out`/episode_NNN.
 
-    Episodes already complete with the same seed are kept (an interrupted run resumes); the last
+    Episodes already complete with the same seed and demonstrator are kept (an interrupted run resumes); the last
     `validation` episodes (default: a third, as the paper's 10 + 5) are marked for validation in
     `out`/index.json, which is written last.
     """
@@ -203,6 +221,8 @@ def record_demonstrations(out: str | Path, episodes: int, seed: int = 0, validat
 
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
+    if demonstrator not in DEMONSTRATORS:
+        raise ValueError(f"demonstrator must be one of {DEMONSTRATORS}, got {demonstrator!r}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     n_val = episodes // 3 if validation is None else validation
@@ -211,10 +231,11 @@ def record_demonstrations(out: str | Path, episodes: int, seed: int = 0, validat
     jobs, summaries = [], {}
     for k in range(episodes):
         folder = out / _episode_name(k)
-        if not overwrite and _complete(folder, seed + k):
+        if not overwrite and _complete(folder, seed + k, demonstrator):
             summaries[k] = {"path": str(folder), "seed": seed + k, "skipped": True}
             continue
-        jobs.append((k, (EpisodeSpec(seed=seed + k, max_actions=max_actions), folder, overwrite or folder.exists())))
+        spec = EpisodeSpec(seed=seed + k, max_actions=max_actions, demonstrator=demonstrator)
+        jobs.append((k, (spec, folder, overwrite or folder.exists())))
     bar = tqdm(total=len(jobs), desc="recording demonstrations", unit="episode", disable=not progress)
     if workers > 1 and len(jobs) > 1:
         import multiprocessing as mp
@@ -228,7 +249,7 @@ def record_demonstrations(out: str | Path, episodes: int, seed: int = 0, validat
             summaries[k] = _record_one(job)
             bar.update(1)
     bar.close()
-    index = {"format": "handfold-recordings", "command": command, "seed": seed,
+    index = {"format": "handfold-recordings", "command": command, "seed": seed, "demonstrator": demonstrator,
              "episodes": [{"name": _episode_name(k), "seed": seed + k,
                            "split": "validation" if k >= episodes - n_val else "train"} for k in range(episodes)]}
     write_json_atomic(out / "index.json", index)

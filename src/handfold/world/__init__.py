@@ -8,7 +8,8 @@ No torch is needed here. The pieces, one job each:
 - `actions`: grasp, carry along an arc, release, settle;
 - `world`: `ClothWorld`, which joins them and measures the paper's metrics;
 - `initial`: smooth, crumpled and the fixed evaluation configurations;
-- `demonstrator`: the privileged scripted demonstrator (the world's "human");
+- `demonstrator`: the privileged scripted planner (reads the particles, looks ahead on copies);
+- `seeing`: the seeing demonstrator, which acts on camera frames alone (the world's "human");
 - `metrics`: coverage, best-alignment IoU and the success criterion;
 - `env`: the Gymnasium environment `ClothFoldEnv` (id ``handfold/ClothFold-v0``).
 """
@@ -20,9 +21,10 @@ from .camera import IR_CLOTH_THRESHOLD, Camera, Frame, cloth_mask
 from .config import CameraConfig, ClothConfig, SimConfig, TableConfig, WorldConfig
 from .demonstrator import Action, ScriptedDemonstrator
 from .env import ClothFoldEnv
-from .initial import EVALUATION_SEEDS, crumpled, evaluation_configuration, smooth
+from .initial import EVALUATION_SEEDS, corner_flap, crumpled, evaluation_configuration, smooth
 from .metrics import SUCCESS_IOU, best_iou, corners_met, coverage, episode_success, goal_polygons, is_success
 from .physics import ClothState, SimulationError
+from .seeing import SeeingDemonstrator, View
 from .world import METRIC_SIZE, ClothWorld, Metrics
 
 ENV_ID = "handfold/ClothFold-v0"
@@ -32,7 +34,7 @@ if ENV_ID not in _gym.registry:
 __all__ = [
     "Action", "ActionResult", "Camera", "CameraConfig", "ClothConfig", "ClothFoldEnv", "ClothState",
     "ClothWorld", "ENV_ID", "EVALUATION_SEEDS", "Frame", "IR_CLOTH_THRESHOLD", "METRIC_SIZE", "Metrics",
-    "NARROW_GRASP", "ScriptedDemonstrator", "SimConfig", "SimulationError", "SUCCESS_IOU", "TableConfig",
-    "WIDE_GRASP", "WorldConfig", "best_iou", "cloth_mask", "coverage", "crumpled", "evaluation_configuration",
+    "NARROW_GRASP", "ScriptedDemonstrator", "SeeingDemonstrator", "View", "SimConfig", "SimulationError", "SUCCESS_IOU", "TableConfig",
+    "WIDE_GRASP", "WorldConfig", "best_iou", "cloth_mask", "corner_flap", "coverage", "crumpled", "evaluation_configuration",
     "corners_met", "episode_success", "goal_polygons", "is_success", "paper_grasp_width", "smooth",
 ]

@@ -60,6 +60,36 @@ def crumpled(world: ClothWorld, seed: int) -> ClothState:
     return state
 
 
+def corner_flap(world: ClothWorld, seed: int, over: bool) -> ClothState:
+    """A flat cloth (`smooth` with `seed`) with one corner folded back along a diagonal line, either
+    lying over the cloth (`over=True`) or tucked under it: two states that look alike from above
+    (the same outline, two layers in the same place) but need different moves. Settled."""
+    flat = smooth(world, seed)
+    ij = world.topology.grid_ij
+    n = world.topology.grid_shape[0] - 1
+    corner = (ij[:, 0] + ij[:, 1]) < n // 3
+    line = np.flatnonzero((ij[:, 0] + ij[:, 1]) == n // 3)
+    xy = flat.positions[:, :2]
+    a, b = xy[line[0]], xy[line[-1]]
+    direction = (b - a) / np.linalg.norm(b - a)
+    normal = np.array([-direction[1], direction[0]])
+    side = (xy - a) @ normal
+    mirrored = xy - 2 * side[:, None] * normal
+    state = flat.copy()
+    state.positions[corner, :2] = mirrored[corner]
+    lifted = world.sim.radius + world.config.cloth.thickness
+    if over:
+        state.positions[corner, 2] = lifted
+    else:
+        # the cloth lying over the tucked corner is lifted onto it
+        gap = np.linalg.norm(xy[:, None, :] - mirrored[None, corner, :], axis=2).min(axis=1)
+        state.positions[~corner & (gap < 0.75 * world.config.cloth.spacing), 2] = lifted
+    state.velocities[:] = 0.0
+    world.sim.settle(state)
+    world.keep_on_table(state)
+    return state
+
+
 def evaluation_configuration(world: ClothWorld, index: int, run: int) -> ClothState:
     """Fixed crumpled configuration `index` (0-2), re-created approximately for run `run`."""
     if index not in range(len(EVALUATION_SEEDS)):

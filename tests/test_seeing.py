@@ -1,0 +1,107 @@
+"""handfold.world.seeing: a demonstrator handed camera frames only, never the particles."""
+
+import numpy as np
+import pytest
+
+from handfold.world import (NARROW_GRASP, WIDE_GRASP, ClothState, SeeingDemonstrator, View, corner_flap,
+                            crumpled, episode_success, smooth)
+from handfold.world.camera import Frame
+
+
+def _decide(world, seed=0, **options):
+    return SeeingDemonstrator.for_world(world, seed=seed, **options).decide(View.of(world.render(noise=False)))
+
+
+def _assert_same(a, b, tol=0.002):
+    assert a.phase == b.phase and a.grasp_width == b.grasp_width
+    np.testing.assert_allclose(a.pick, b.pick, atol=tol)
+    np.testing.assert_allclose(a.place, b.place, atol=tol)
+
+
+def test_it_keeps_nothing_of_the_world(world_factory):
+    world = world_factory(0)
+    demo = SeeingDemonstrator.for_world(world, seed=0)
+    held = [type(v).__name__ for v in vars(demo).values()]
+    assert "ClothWorld" not in held and "ClothState" not in held and "ClothSim" not in held
+    # a View carries the depth and IR only: the renderer's per-pixel cloth side (which side is up) is dropped
+    assert set(vars(View.of(world.render(noise=False)))) == {"depth", "ir"}
+
+
+def test_particle_identities_and_the_side_up_do_not_change_its_action(world_factory):
+    world = world_factory(0)
+    world.set_state(crumpled(world, 11))
+    plain = _decide(world)
+    # the same cloth with every particle renamed (the grid turned half round): the surface is unchanged
+    world.set_state(ClothState(world.state.positions[::-1].copy()))
+    _assert_same(plain, _decide(world))
+    # a flat cloth the right side up, then the other side up, at one pose: the camera sees one square
+    actions = []
+    for flip in (False, True):
+        world.set_state(world.sim.flat_state((0.01, -0.01), 0.3, flip))
+        actions.append(_decide(world, seed=3))
+    _assert_same(*actions)
+
+
+def test_a_corner_folded_over_and_one_tucked_under_look_alike_and_get_one_action(world_factory):
+    world = world_factory(0)
+    actions = []
+    for over in (True, False):
+        world.set_state(corner_flap(world, 4, over))
+        actions.append(_decide(world))
+    assert actions[0].phase == "smooth"  # a corner is missing: not folding yet
+    _assert_same(*actions, tol=0.0125)  # within 2 px of the 64x64 observation
+
+
+def test_it_folds_a_smooth_cloth_twice_into_the_goal(world_factory):
+    for seed in (0, 1):
+        world = world_factory(seed)
+        world.set_state(smooth(world, seed))
+        demo = SeeingDemonstrator.for_world(world, seed=seed)
+        history = [world.measure()]
+        phases = []
+        while (action := demo.step(world)) is not None:
+            phases.append(action.phase)
+            history.append(world.measure())
+        assert phases == ["fold1", "fold2"]
+        best, success = episode_success(history)
+        assert success and history[best].iou >= 0.8 and best == 2
+
+
+def test_it_smooths_a_crumpled_cloth_and_stays_on_the_table(world_factory):
+    world = world_factory(5007)
+    world.set_state(crumpled(world, 5007))
+    demo = SeeingDemonstrator.for_world(world, seed=5007)
+    start = world.measure().coverage
+    coverage = []
+    while (action := demo.step(world)) is not None and action.phase == "smooth":
+        assert np.all(np.abs(action.pick) <= 0.2) and np.all(np.abs(action.place) <= 0.2)
+        coverage.append(world.measure().coverage)
+    assert start < 0.6 and max(coverage) >= 0.9 and len(coverage) <= 10
+
+
+def test_same_seed_same_views_same_actions(world_factory):
+    world = world_factory(0)
+    world.set_state(crumpled(world, 12))
+    view = View.of(world.render(noise=False))
+    a = SeeingDemonstrator.for_world(world, seed=5).decide(view)
+    b = SeeingDemonstrator.for_world(world, seed=5).decide(view)
+    _assert_same(a, b, tol=0.0)
+
+
+def test_its_grasp_is_the_papers_rule_on_the_observation(world_factory):
+    world = world_factory(0)
+    world.set_state(world.sim.flat_state((0.0, 0.0), 0.0))
+    demo = SeeingDemonstrator.for_world(world)
+    view = View.of(world.render(noise=False))
+    centre, off_cloth, edge = np.array([0.0, 0.0]), np.array([0.18, 0.0]), np.array([0.105, 0.0])
+    assert demo.grasp_width(view, centre, off_cloth) == NARROW_GRASP  # top layer from inside, placed on the table
+    assert demo.grasp_width(view, centre, np.array([0.05, 0.05])) == WIDE_GRASP  # placed onto the cloth
+    assert demo.grasp_width(view, edge, off_cloth) == WIDE_GRASP  # at the edge: every layer
+
+
+def test_a_view_without_cloth_is_refused(world_factory):
+    world = world_factory(0)
+    frame = world.render(noise=False)
+    empty = Frame(np.full_like(frame.depth, world.config.camera.distance), np.zeros_like(frame.ir), frame.rgb, frame.side)
+    with pytest.raises(ValueError, match="no cloth"):
+        SeeingDemonstrator.for_world(world).decide(View.of(empty))
