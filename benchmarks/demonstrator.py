@@ -144,6 +144,16 @@ def _oracle_episode(seed: int) -> dict:
     return episode(seed, oracle=True)
 
 
+def _run(pool, fn, seeds: list[int]) -> list[dict]:
+    """Episodes of `fn` for `seeds` in the pool, each logged as it ends."""
+    episodes = []
+    for ep in pool.map(fn, seeds):
+        episodes.append(ep)
+        _log(f"  seed {ep['seed']}: actions {ep['actions']} smoothed at {ep['smooth_actions']} "
+             f"isc {ep['isc']:.3f} iou {ep['iou']:.3f} success {ep['success']}")
+    return episodes
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--episodes", type=int, default=50)
@@ -158,11 +168,7 @@ def main() -> None:
     out: dict = {"cores": os.cpu_count()}
     _log(f"seeing demonstrator on {len(seeds)} crumpled seeds from {args.seed} ({args.workers} workers) ...")
     with ProcessPoolExecutor(args.workers) as pool:
-        episodes = []
-        for ep in pool.map(episode, seeds):
-            episodes.append(ep)
-            _log(f"  seed {ep['seed']}: actions {ep['actions']} smoothed at {ep['smooth_actions']} "
-                 f"isc {ep['isc']:.3f} iou {ep['iou']:.3f} success {ep['success']}")
+        episodes = _run(pool, episode, seeds)
         pairs = list(pool.map(over_under_pair, [args.seed + 5000 + k for k in range(args.pairs)]))
         out.update(summarise(episodes))
         kept = {name: [c for e in episodes for c in e["checks"][name]] for name in ("settle", "sensor")}
@@ -174,11 +180,7 @@ def main() -> None:
             out[f"consistency_{name}"] = float(np.mean(cs)) if cs else None
         if args.oracle:
             _log("privileged planner from the same starts ...")
-            oracle = []
-            for ep in pool.map(_oracle_episode, seeds):
-                oracle.append(ep)
-                _log(f"  seed {ep['seed']}: actions {ep['actions']} isc {ep['isc']:.3f} success {ep['success']}")
-            out.update(summarise(oracle, "oracle_"))
+            out.update(summarise(_run(pool, _oracle_episode, seeds), "oracle_"))
     out["parameters"] = vars(args)
     print(json.dumps(out))
 
