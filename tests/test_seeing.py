@@ -5,6 +5,7 @@ import pytest
 
 from handfold.world import (NARROW_GRASP, WIDE_GRASP, ClothState, SeeingDemonstrator, View, corner_flap,
                             crumpled, episode_success, smooth)
+from handfold.dataset import ObservationError
 from handfold.world.camera import Frame
 
 
@@ -18,13 +19,39 @@ def _assert_same(a, b, tol=0.002):
     np.testing.assert_allclose(a.place, b.place, atol=tol)
 
 
+def _reachable(obj, seen=None):
+    """Every object reachable from `obj` through attributes, containers and dataclass fields."""
+    seen = {} if seen is None else seen
+    if id(obj) in seen or isinstance(obj, (str, bytes, int, float, bool, type(None), np.ndarray, np.generic)):
+        return seen
+    seen[id(obj)] = obj
+    children = []
+    if isinstance(obj, dict):
+        children = list(obj.keys()) + list(obj.values())
+    elif isinstance(obj, (list, tuple, set, frozenset)):
+        children = list(obj)
+    elif hasattr(obj, "__dict__"):
+        children = list(vars(obj).values())
+    for child in children:
+        _reachable(child, seen)
+    return seen
+
+
 def test_it_keeps_nothing_of_the_world(world_factory):
     world = world_factory(0)
     demo = SeeingDemonstrator.for_world(world, seed=0)
-    held = [type(v).__name__ for v in vars(demo).values()]
-    assert "ClothWorld" not in held and "ClothState" not in held and "ClothSim" not in held
-    # a View carries the depth and IR only: the renderer's per-pixel cloth side (which side is up) is dropped
+    demo.step(world)  # after acting too
+    kinds = {type(o).__name__ for o in _reachable(demo).values()}
+    assert kinds.isdisjoint({"ClothWorld", "ClothState", "ClothSim", "Topology"}), kinds
+    # what it is handed each step carries the depth and IR only: the RGB and the renderer's per-pixel
+    # cloth side (which side is up) are dropped
     assert set(vars(View.of(world.render(noise=False)))) == {"depth", "ir"}
+    # and a view that shows no cloth is refused as an observation error (an evaluation stops there)
+    frame = world.render(noise=False)
+    empty = Frame(np.full_like(frame.depth, world.config.camera.distance), np.zeros_like(frame.ir), frame.rgb,
+                  frame.side)
+    with pytest.raises(ObservationError, match="no cloth"):
+        SeeingDemonstrator.for_world(world).decide(View.of(empty))
 
 
 def test_particle_identities_and_the_side_up_do_not_change_its_action(world_factory):
@@ -97,11 +124,3 @@ def test_its_grasp_is_the_papers_rule_on_the_observation(world_factory):
     assert demo.grasp_width(view, centre, off_cloth) == NARROW_GRASP  # top layer from inside, placed on the table
     assert demo.grasp_width(view, centre, np.array([0.05, 0.05])) == WIDE_GRASP  # placed onto the cloth
     assert demo.grasp_width(view, edge, off_cloth) == WIDE_GRASP  # at the edge: every layer
-
-
-def test_a_view_without_cloth_is_refused(world_factory):
-    world = world_factory(0)
-    frame = world.render(noise=False)
-    empty = Frame(np.full_like(frame.depth, world.config.camera.distance), np.zeros_like(frame.ir), frame.rgb, frame.side)
-    with pytest.raises(ValueError, match="no cloth"):
-        SeeingDemonstrator.for_world(world).decide(View.of(empty))

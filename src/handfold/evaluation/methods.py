@@ -170,13 +170,14 @@ class HumanActor:
 
 
 class SeeingActor:
-    """The seeing demonstrator, which decides from a noise-free render of the world's camera alone."""
+    """The seeing demonstrator, which decides from the world's camera frame alone, with the sensor
+    noise the learned policies see."""
 
     def __init__(self, world: ClothWorld, seed: int, max_actions: int) -> None:
         self.demonstrator = SeeingDemonstrator.for_world(world, seed=seed, max_actions=max_actions)
 
     def act(self, world: ClothWorld) -> dict | None:
-        action = self.demonstrator.step(world)
+        action = self.demonstrator.step(world, noise=True)
         if action is None:
             return None
         return {"pick_xy": action.pick.tolist(), "place_xy": action.place.tolist(),

@@ -59,8 +59,9 @@ SMOOTH_SEED = 2000
 SNAPSHOT_SIZE = 128
 #: Seconds of one full-task episode per method (one core of a 2-core CPU, the shipped width-8
 #: checkpoints), to start the long ones first. human_pick: 104 s an episode, two workers on a 2-core
-#: AMD EPYC (the others were measured on an Intel Xeon with AMX).
-_COST = {"human": 20.5, "picktoplace": 10.8, "pickplace": 3.9, "random": 4.8, "human_pick": 100.0, "seeing": 5.0}
+#: AMD EPYC; seeing: 32 crumpled episodes in 105 s on two workers of the same EPYC (the others were
+#: measured on an Intel Xeon with AMX).
+_COST = {"human": 20.5, "picktoplace": 10.8, "pickplace": 3.9, "random": 4.8, "human_pick": 100.0, "seeing": 6.6}
 FORMAT = "handfold-evaluation"
 PROTOCOL_FORMAT = "handfold-evaluation-protocol"
 VERSION = 1

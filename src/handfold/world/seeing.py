@@ -11,14 +11,14 @@ the height above the table from depth) and remembers two things between moves, a
 the goal in mind: the square it means to lay the cloth out in, and the first fold's crease.
 
 - **Target square** (`fit_square`): a square of the cloth's size turned to the outline's straight
-  edges (the 4-fold mean direction of the mask's gradient, +-6 degrees), placed within 6 cm of the
-  cloth's mass centre (the height-weighted centroid: thicker means more cloth) where it covers most
+  edges (the 4-fold mean direction of the mask's gradient, +-6 degrees), shifted up to 6 cm along
+  each of its axes from the cloth's mass centre (the height-weighted centroid: thicker means more cloth) where it covers most
   of the cloth while its sides run along most of the cloth's outline: a cloth folded in half lies in
-  one half of its square with three sides on the square's, not in the middle. The square is kept
-  near the table's centre (`CENTRE_RANGE`) and replaced only when a refit overlaps clearly better.
+  one half of its square with three sides on the square's, not in the middle. The square's centre is
+  kept within `CENTRE_RANGE` of the table's centre in x and y and replaced only when a refit overlaps clearly better.
 - **Smoothing**, until the visible coverage reaches `SMOOTH_COVERAGE`: the largest gap of the square
   not covered by cloth is filled by pulling the outline point nearest its deepest point across it,
-  a little past its far side. The pick sits just inside the outline, where the paper's rule grasps
+  to that point and `OVERSHOOT` beyond. The pick sits just inside the outline, where the paper's rule grasps
   every layer.
 - **Folding**: the cloth's corners are the points of the mask reaching farthest out along the
   square's diagonals; the first fold lays a corner (drawn at random) on the opposite one. The
@@ -26,8 +26,9 @@ the goal in mind: the square it means to lay the cloth out in, and the first fol
   nearest the first crease's ends and lays one on the other.
 
 The grasp width follows the paper's rule on the 64x64 observation (`paper_grasp_width`), as the
-robot's does, so what is demonstrated is what a learned policy executes. The fold insets were tuned
-on crumpled seeds that no recording or evaluation uses (`benchmarks/demonstrator.py`).
+robot's does, so what is demonstrated is what a learned policy executes. The constants were tuned
+on crumpled seeds 5000-5031 and flat seeds 300-323, which no recording, evaluation or
+`benchmarks/demonstrator.py` run uses.
 """
 
 from __future__ import annotations
@@ -53,7 +54,7 @@ PICK_INSET = 0.003
 OVERSHOOT = 0.02
 #: Gaps smaller than this (square metres) are not worth a move.
 MIN_GAP = 0.0004
-#: How far (metres) the target square's centre may lie from the table's centre: a person lays the
+#: How far (metres, in x and in y) the target square's centre may lie from the table's centre: a person lays the
 #: cloth out in the middle of the workspace, so pulls bring a drifting cloth back rather than off it.
 CENTRE_RANGE = 0.05
 #: A refitted square replaces the remembered one only when it overlaps the mask this much better.
@@ -95,7 +96,6 @@ class TopDown:
         uv = camera.table_to_pixel(np.stack([xx, yy], axis=-1))
         self._map_u = uv[..., 0].astype(np.float32)
         self._map_v = uv[..., 1].astype(np.float32)
-        self.xy = np.stack([xx, yy], axis=-1)
 
     def read(self, view: View) -> tuple[np.ndarray, np.ndarray]:
         """(mask, height in metres) of `view` on the grid; missing depth reads as the table."""
@@ -133,8 +133,8 @@ class Square:
         return local @ np.array([[c, s], [-s, c]]) + self.centre
 
 
-def outline_angle(mask: np.ndarray) -> tuple[float, float]:
-    """The dominant direction of a mask's outline modulo 90 degrees, and how clear it is (0..1).
+def outline_angle(mask: np.ndarray) -> float:
+    """The dominant direction of a mask's outline modulo 90 degrees (radians).
 
     The cloth's straight edges dominate the gradient of its (blurred) mask; averaging each gradient's
     angle times four on the unit circle folds the four sides of a square onto one direction.
@@ -145,10 +145,10 @@ def outline_angle(mask: np.ndarray) -> tuple[float, float]:
     mag = np.hypot(gx, gy)
     total = float(mag.sum())
     if total <= 0:
-        return 0.0, 0.0
+        return 0.0
     phi = np.arctan2(gy, gx)
     z = complex(float((mag * np.cos(4 * phi)).sum()), float((mag * np.sin(4 * phi)).sum()))
-    return (math.atan2(z.imag, z.real) / 4) % (math.pi / 2), abs(z) / total
+    return (math.atan2(z.imag, z.real) / 4) % (math.pi / 2)
 
 
 class SeeingDemonstrator:
@@ -209,19 +209,20 @@ class SeeingDemonstrator:
     def fit_square(self, mask: np.ndarray, height: np.ndarray) -> Square:
         """The square the cloth belongs to, as a person lays it out in their mind.
 
-        The pose (turned to the outline's straight edges, within +-6 degrees; centre within 6 cm
-        of the cloth's mass centre) that covers most of the cloth while laying most of the cloth's
+        The pose (turned to the outline's straight edges, within +-6 degrees; centre shifted up to
+        6 cm along each of its axes from the cloth's mass centre) that covers most of the cloth while laying most of the cloth's
         outline along its own edges: a cloth folded in half lies in one half of its square, its
         three straight sides on the square's sides, not in the middle of it.
         """
         cells = np.argwhere(mask)
         pts = self.grid.point(cells)
         w = height[mask].astype(np.float64)
-        centre = (pts * w[:, None]).sum(axis=0) / max(float(w.sum()), 1e-9)
+        # the mass centre; the mask's centroid where no height was read (missing depth reads as the table)
+        centre = (pts * w[:, None]).sum(axis=0) / float(w.sum()) if w.sum() > 1e-6 else pts.mean(axis=0)
         edge = mask & ~cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
         outline = self.grid.point(np.argwhere(edge))
         body = pts[:: max(1, len(pts) // 2000)]
-        angle, _ = outline_angle(mask)
+        angle = outline_angle(mask)
         half = np.array([self.width / 2, self.length / 2])
         offsets = np.arange(-0.06, 0.0601, 0.005)
         best = None
@@ -257,9 +258,10 @@ class SeeingDemonstrator:
         elif action.phase == "fold2":
             self.phase = "done"
 
-    def step(self, world) -> Action | None:
-        """See `world` through its camera (noise-free), choose, execute and count the next action."""
-        action = self.decide(View.of(world.render(noise=False)))
+    def step(self, world, noise: bool = False) -> Action | None:
+        """See `world` through its camera (noise-free, as the recordings store it, unless `noise`),
+        choose, execute and count the next action."""
+        action = self.decide(View.of(world.render(noise=noise)))
         if action is None:
             return None
         world.pick_and_place(action.pick, action.place, action.grasp_width)
@@ -272,7 +274,9 @@ class SeeingDemonstrator:
             return None
         mask, height = self.grid.read(view)
         if not mask.any():
-            raise ValueError("the view shows no cloth (empty IR mask): nothing to smooth or fold")
+            from ..dataset.observation import ObservationError
+
+            raise ObservationError("the view shows no cloth (empty IR mask): nothing to smooth or fold")
         cover = self.coverage(mask, height)
         left = self.max_actions - self.actions_taken
         if self.phase == "smooth" and (cover >= self.smooth_coverage or left <= 2):
@@ -318,8 +322,8 @@ class SeeingDemonstrator:
         """Pulls that fill the target square's uncovered gaps, the largest gap first.
 
         For each gap: its deepest point (farthest from the cloth), the outline point nearest it, and
-        a pull of that edge across the gap and `OVERSHOOT` past its far side, picked `PICK_INSET`
-        inside the outline.
+        a pull of that edge to the deepest point and `OVERSHOOT` beyond, picked `PICK_INSET` inside
+        the outline.
         """
         grid = self.grid
         gap = (self._square_mask(self.square) & ~mask).astype(np.uint8)
@@ -328,6 +332,8 @@ class SeeingDemonstrator:
         away = cv2.distanceTransform((~mask).astype(np.uint8), cv2.DIST_L2, 5)
         outline = mask & ~cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
         outline_rc = np.argwhere(outline)
+        if outline_rc.size == 0:
+            return []
         moves = []
         for k in range(1, n):
             area = stats[k, cv2.CC_STAT_AREA] * grid.cell ** 2
