@@ -9,7 +9,7 @@ No torch is needed here. The pieces, one job each:
 - `world`: `ClothWorld`, which joins them and measures the paper's metrics;
 - `initial`: smooth, crumpled and the fixed evaluation configurations;
 - `demonstrator`: the privileged scripted planner (reads the particles, looks ahead on copies);
-- `seeing`: the seeing demonstrator, which acts on camera frames alone (the world's "human");
+- `seeing`: the seeing demonstrator, which acts on camera frames alone;
 - `metrics`: coverage, best-alignment IoU and the success criterion;
 - `env`: the Gymnasium environment `ClothFoldEnv` (id ``handfold/ClothFold-v0``).
 """
