@@ -133,6 +133,11 @@ class Square:
         return local @ np.array([[c, s], [-s, c]]) + self.centre
 
 
+def outline(mask: np.ndarray) -> np.ndarray:
+    """The mask's cells that touch a cell outside it (8-neighbourhood)."""
+    return mask & ~cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+
+
 def outline_angle(mask: np.ndarray) -> float:
     """The dominant direction of a mask's outline modulo 90 degrees (radians).
 
@@ -219,8 +224,7 @@ class SeeingDemonstrator:
         w = height[mask].astype(np.float64)
         # the mass centre; the mask's centroid where no height was read (missing depth reads as the table)
         centre = (pts * w[:, None]).sum(axis=0) / float(w.sum()) if w.sum() > 1e-6 else pts.mean(axis=0)
-        edge = mask & ~cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
-        outline = self.grid.point(np.argwhere(edge))
+        edge = self.grid.point(np.argwhere(outline(mask)))
         body = pts[:: max(1, len(pts) // 2000)]
         angle = outline_angle(mask)
         half = np.array([self.width / 2, self.length / 2])
@@ -231,7 +235,7 @@ class SeeingDemonstrator:
             c, s = math.cos(a), math.sin(a)
             rot = np.array([[c, -s], [s, c]])  # row vectors: world @ rot -> the square's axes
             local_body = body @ rot
-            local_line = outline @ rot
+            local_line = edge @ rot
             local_centre = centre @ rot
             for ox in offsets:
                 for oy in offsets:
@@ -281,9 +285,11 @@ class SeeingDemonstrator:
         left = self.max_actions - self.actions_taken
         if self.phase == "smooth" and (cover >= self.smooth_coverage or left <= 2):
             self.phase = "fold1"
+        if self.phase in ("smooth", "fold1"):
+            self._remember_square(mask, height)
         if self.phase == "smooth":
             return self._smoothing_action(view, mask, height)
-        return self._fold_action(view, mask, height)
+        return self._fold_action(view, mask)
 
     def grasp_width(self, view: View, pick: np.ndarray, place: np.ndarray) -> float:
         """The paper's grasp width for this pick and place, decided as the robot decides it: on the
@@ -304,11 +310,10 @@ class SeeingDemonstrator:
         return np.clip(xy, -self.margin, self.margin)
 
     def _smoothing_action(self, view: View, mask: np.ndarray, height: np.ndarray) -> Action:
-        self._remember_square(mask, height)
         moves = self._gap_pulls(mask)
         if not moves:
             self.phase = "fold1"
-            return self._fold_action(view, mask, height)
+            return self._fold_action(view, mask)
         pick, place = moves[0]
         return Action(pick, place, self.grasp_width(view, pick, place), "smooth")
 
@@ -330,8 +335,7 @@ class SeeingDemonstrator:
         gap = cv2.morphologyEx(gap, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
         n, labels, stats, _ = cv2.connectedComponentsWithStats(gap, connectivity=8)
         away = cv2.distanceTransform((~mask).astype(np.uint8), cv2.DIST_L2, 5)
-        outline = mask & ~cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
-        outline_rc = np.argwhere(outline)
+        outline_rc = np.argwhere(outline(mask))
         if outline_rc.size == 0:
             return []
         moves = []
@@ -356,15 +360,14 @@ class SeeingDemonstrator:
         return [(p, q) for _, p, q in moves]
 
     # ------------------------------------------------------------------ folding
-    def _fold_action(self, view: View, mask: np.ndarray, height: np.ndarray) -> Action:
+    def _fold_action(self, view: View, mask: np.ndarray) -> Action:
         if self.phase == "fold1":
-            return self._first_fold(view, mask, height)
+            return self._first_fold(view, mask)
         return self._second_fold(view, mask)
 
-    def _cloth_corners(self, mask: np.ndarray, height: np.ndarray) -> np.ndarray:
+    def _cloth_corners(self, mask: np.ndarray) -> np.ndarray:
         """The cloth's four corners as seen: for each corner of the target square, the cloth point
         reaching farthest out along that corner's diagonal (the square may sit a few degrees off)."""
-        self._remember_square(mask, height)
         ideal = self.square.corners(self.width, self.length)
         pts = self.grid.point(np.argwhere(mask))
         centre = pts.mean(axis=0)
@@ -374,8 +377,8 @@ class SeeingDemonstrator:
             out.append(pts[int(np.argmax((pts - centre) @ diagonal))])
         return np.array(out)
 
-    def _first_fold(self, view: View, mask: np.ndarray, height: np.ndarray) -> Action:
-        corners = self._cloth_corners(mask, height)
+    def _first_fold(self, view: View, mask: np.ndarray) -> Action:
+        corners = self._cloth_corners(mask)
         start = int(self.rng.integers(4))
         self._crease = np.array([corners[(start + 1) % 4], corners[(start + 3) % 4]])
         pick = corners[start]
