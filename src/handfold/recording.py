@@ -1,6 +1,6 @@
 """Recordings: what an overhead RGB-D-IR camera produced, on disk, synthetic or your own.
 
-A recording is a folder (DESIGN.md section 2):
+A recording is a folder (docs/design.md section 1):
 
     recording.json     format, version, frame count, frame rate, which streams exist, free "source" info
     camera.json        intrinsics, image size, depth scale, camera pose, table size, workspace crop

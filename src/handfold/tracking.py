@@ -52,8 +52,8 @@ class TrackerConfig:
 
     Thresholds: on five recordings with unseen seeds and hands (two left), a grasp below 0.65 and a
     release above 0.80 (2 frames each) found 51/51 true actions with one spurious one; 0.45 / 0.72
-    (DESIGN.md's starting point) missed a third of the grasps, since MediaPipe reads some pinches
-    as 0.45-0.6. `still_difference` is the largest block-mean grey-level change between frames
+    (the first thresholds, docs/design.md section 2) missed a third of the grasps, since MediaPipe
+    reads some pinches as 0.45-0.6. `still_difference` is the largest block-mean grey-level change between frames
     (an H.264 still scene reads < 0.1, a moving arm at the border > 10). The pick and place offsets
     (see `pinch_point`) were fitted by `benchmarks/tracking.py --fit-offset` on the 10 shipped
     training recordings (83 actions) and measured on the 5 validation and 5 fresh recordings.
@@ -382,7 +382,7 @@ class Step:
 
 @dataclass
 class Episode:
-    """What tracking extracted from one recording (DESIGN.md contract), saved as JSON."""
+    """What tracking extracted from one recording (docs/design.md section 1), saved as JSON."""
 
     recording: str
     image_size: list[int]  # (height, width)

@@ -27,7 +27,7 @@ from .hand import HandStyle
 from .scene import HandRenderer, compose
 
 #: The recordings' camera: the world camera at half resolution (320x240), like an L515's
-#: low-resolution depth mode; MediaPipe tracks better at this size (DESIGN.md section 4).
+#: low-resolution depth mode; MediaPipe tracks better at this size (docs/design.md section 2).
 RECORDING_CAMERA = CameraConfig(image_width=320, image_height=240, fx=300.0, fy=300.0, cx=159.5, cy=119.5)
 #: Who performs the demonstrations: "seeing" (`handfold.world.SeeingDemonstrator`, which acts on
 #: camera frames alone) or "oracle" (`handfold.world.ScriptedDemonstrator`, which reads the particles).

@@ -5,7 +5,7 @@ hand towards +z and, for a right hand, the thumb towards +y (a left hand mirrors
 keeps the hand frame's orientation; bones are capsules given by their end points and joints are
 hinges with explicit axes, so mirroring a hand is a matter of flipping y and the hinge axes.
 
-Proportions follow an adult hand (knuckle positions and phalanx lengths in DESIGN.md section 4):
+Proportions follow an adult hand (knuckle positions and phalanx lengths in docs/design.md section 2):
 a palm ellipsoid, three phalanges per finger, an opposable thumb with a two-hinge CMC joint, a
 forearm and an optional sleeve. The pinch pose is solved by inverse kinematics so that the thumb
 and index fingertips touch; the point where they meet is the grasp point the choreography puts on
