@@ -56,8 +56,34 @@ def test_human_stops_when_done_and_every_method_starts_from_the_same_cloth(world
     assert episode_seed(0, "full", 1, 2) != episode_seed(0, "full", 2, 1) != episode_seed(1, "full", 1, 2)
     world = world_factory()
     a, b = initial_state(world, "full", 2, 0), initial_state(world, "full", 2, 1)
-    assert not np.allclose(a.positions, b.positions)  # each run re-creates the configuration anew
     np.testing.assert_array_equal(initial_state(world, "full", 2, 0).positions, a.positions)
+    # each run is re-crumpled, not a rigid copy: after the best rigid alignment of the particles the
+    # two heaps still differ by centimetres, and they remain one configuration's (far closer than
+    # another configuration's heap)
+    other = initial_state(world, "full", 0, 0)
+    assert 0.005 < _rigid_residual(a.positions, b.positions) < 0.06
+    assert _rigid_residual(a.positions, b.positions) < 0.6 * _rigid_residual(a.positions, other.positions)
+
+
+def _rigid_residual(a: np.ndarray, b: np.ndarray) -> float:
+    """RMS distance (m) between two particle sets after the best rotation and translation (Kabsch)."""
+    a, b = a - a.mean(axis=0), b - b.mean(axis=0)
+    u, _, vt = np.linalg.svd(b.T @ a)
+    rotation = u @ np.diag([1.0, 1.0, np.sign(np.linalg.det(u @ vt))]) @ vt
+    return float(np.sqrt(np.mean(np.sum((a - b @ rotation) ** 2, axis=1))))
+
+
+def test_held_out_runs_start_from_their_own_crumpled_seeds(world_factory):
+    from handfold.evaluation import HELDOUT_SEED
+    from handfold.world import crumpled
+
+    world = world_factory()
+    first = initial_state(world, "heldout", 0, 3)
+    np.testing.assert_array_equal(first.positions, crumpled(world, HELDOUT_SEED + 3).positions)
+    assert not np.allclose(first.positions, initial_state(world, "heldout", 0, 4).positions)
+    assert HELDOUT_SEED > 20049  # past every seed the recordings, tuning and benchmarks use
+    with pytest.raises(ValueError, match="single configuration 0"):
+        evaluate("random", "heldout", configurations=[1])
 
 
 def test_learned_methods_run_from_a_checkpoint(tmp_path):
@@ -92,10 +118,6 @@ def test_human_pick_takes_the_demonstrators_pick_and_the_networks_place(tmp_path
     assert format_human_pick_rows(rows).count("\n") == 3
     with pytest.raises(ValueError, match="human_pick"):
         human_pick_rows(Evaluation("human", "smooth", [human], 1, (0,), 3))
-    world = ClothWorld(seed=0)
-    actor = make_actor("human_pick", world, 0, 3, ckpt)
-    with pytest.raises(ValueError, match="the world it was made for"):
-        actor.act(ClothWorld(seed=0))
 
 
 def test_same_seeds_give_the_same_json_serial_and_parallel(tmp_path):
@@ -168,7 +190,10 @@ def test_success_counting_and_table_rows():
     assert mean["paper_successes"] == PAPER_RESULTS["full"]["picktoplace"]["mean"][0]
     assert mean["iou"] == pytest.approx((13 * 0.85 + 2 * 0.6) / 15)
     text = format_table(rows)
-    assert "| Mean | PickToPlace | 4.333/5 |" in text and "0.818" in text and text.count("\n") == len(rows) + 1
+    assert "| Mean | PickToPlace | 4.333/5 | 15 |" in text and "0.818" in text and text.count("\n") == len(rows) + 1
+    assert mean["starts"] == 15 and rows[0]["starts"] == 5
+    twice = Evaluation("picktoplace", "full", ours.records + ours.records[:1], runs=5, configurations=(0, 1, 2))
+    assert [r for r in table_rows({"picktoplace": twice}, "full") if r["configuration"] == "mean"][0]["starts"] == 15
     with pytest.raises(ValueError, match="not of task"):
         table_rows({"picktoplace": ours}, "smooth")
 
@@ -352,8 +377,17 @@ def test_place_rows_take_medians_per_split_and_phase():
     assert summary[0]["move_px"] == 6 and summary[0]["share_above"] == pytest.approx(0.1)
 
 
-def test_seeing_method_folds_a_smooth_start_from_frames_and_then_stops():
-    record = run_episode(EpisodeSpec("seeing", "smooth", 0, 0, steps=4))
-    assert [s.action["phase"] for s in record.steps[1:]] == ["fold1", "fold2"]
-    assert record.stopped == "the method finished after 2 actions"
-    assert record.success and record.iou >= 0.8
+def test_human_is_the_seeing_demonstrator_and_the_oracle_the_privileged_planner():
+    from handfold.evaluation.methods import HumanActor, OracleActor
+    from handfold.world import ScriptedDemonstrator, SeeingDemonstrator
+
+    world = ClothWorld(seed=0)
+    human, oracle = make_actor("human", world, 0, 4), make_actor("oracle", world, 0, 4)
+    assert isinstance(human, HumanActor) and isinstance(human.demonstrator, SeeingDemonstrator)
+    assert isinstance(oracle, OracleActor) and isinstance(oracle.demonstrator, ScriptedDemonstrator)
+    assert "oracle" not in PAPER_METHODS and "human" in PAPER_METHODS
+    for method in ("human", "oracle"):  # both fold a smooth start twice and stop
+        record = run_episode(EpisodeSpec(method, "smooth", 0, 0, steps=4))
+        assert [s.action["phase"] for s in record.steps[1:]] == ["fold1", "fold2"]
+        assert record.stopped == "the method finished after 2 actions"
+        assert record.success and record.iou >= 0.8

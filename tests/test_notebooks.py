@@ -13,7 +13,7 @@ CI_PARAMETERS: dict[str, dict] = {
     "02_building_the_dataset.ipynb": {"max_episodes": 3, "validation": 1, "augment_factor": 2},
     "03_pick_conditioned_training.ipynb": {"max_episodes": 2, "validation": 1, "augment_factor": 2, "steps": 20,
                                            "width": 4, "depth": 2, "validate_every": 10, "validation_samples": 2},
-    "04_baseline_comparison.ipynb": {"configurations": [0], "runs": 1, "smooth_runs": 1, "steps": 3,
+    "04_baseline_comparison.ipynb": {"configurations": [0], "runs": 1, "smooth_runs": 1, "heldout_runs": 1, "steps": 3,
                                      "human_pick_runs": 1, "diagnostic_actions": 2},
     "05_robot_deployment.ipynb": {"steps": 2, "calibration_grid": 4, "compare_world": False},
 }

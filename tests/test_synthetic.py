@@ -117,3 +117,34 @@ def test_the_seeing_demonstrator_records_and_a_recording_by_another_is_not_reuse
     assert summary["actions"] == 1
     assert open_recording(out).info["source"]["demonstrator"] == "seeing"
     assert _complete(out, 4, "seeing") and not _complete(out, 4, "oracle") and not _complete(out, 5, "seeing")
+
+
+SHIPPED = __import__("pathlib").Path(__file__).resolve().parents[1] / "data" / "recordings"
+
+
+@pytest.mark.skipif(not (SHIPPED / "episode_003").exists(), reason="shipped recordings missing")
+def test_the_shipped_recordings_are_what_todays_code_records():
+    """Stale data is caught: replaying the recorder's world and demonstrator for one shipped episode
+    (without rendering the hand) gives its first frame's depth and its first actions, as recorded."""
+    import json
+
+    from handfold.synthetic.generate import DEFAULT_DEMONSTRATOR, RECORDING_CAMERA
+    from handfold.world import ClothWorld, SeeingDemonstrator, crumpled
+    from handfold.world.config import WorldConfig
+
+    path = SHIPPED / "episode_003"
+    source = json.loads((path / "recording.json").read_text())["source"]
+    truth = load_ground_truth(path)  # a test may read the ground truth
+    assert source["demonstrator"] == DEFAULT_DEMONSTRATOR == "seeing"
+    world = ClothWorld(WorldConfig(camera=RECORDING_CAMERA), seed=source["seed"])
+    assert source["world"] == world.config.to_dict()
+    world.set_state(crumpled(world, source["seed"]))
+    first = world.render(noise=False)  # the hand enters from outside the view: frame 0 is the cloth alone
+    np.testing.assert_array_equal(open_recording(path).depth_units[0], world.camera.depth_to_uint16(first.depth))
+    seeing = SeeingDemonstrator.for_world(world, seed=source["seed"], max_actions=source["max_actions"])
+    for recorded in truth["actions"][:3]:
+        action = seeing.step(world)
+        assert action.phase == recorded["phase"]
+        np.testing.assert_allclose(action.pick, recorded["pick"]["table"], atol=1e-9)
+        np.testing.assert_allclose(action.place, recorded["place"]["table"], atol=1e-9)
+        assert action.grasp_width == pytest.approx(recorded["grasp_width"], abs=1e-12)

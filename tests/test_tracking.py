@@ -192,19 +192,19 @@ def test_mirrored_reading_is_averaged_with_the_same_hand_only():
     assert np.array_equal(average_mirrored(plain, []), plain)
 
 
-@pytest.mark.skipif(not (RECORDINGS / "episode_014").exists(), reason="shipped recordings missing")
+@pytest.mark.skipif(not (RECORDINGS / "episode_008").exists(), reason="shipped recordings missing")
 def test_mirrored_reading_catches_a_pinch_mediapipe_misreads():
     from handfold.recording import load_ground_truth
 
-    path = RECORDINGS / "episode_014"
-    truth = load_ground_truth(path)["actions"][0]  # read by the test only
+    path = RECORDINGS / "episode_008"
+    truth = load_ground_truth(path)["actions"][1]  # read by the test only
     end = truth["observation_after"][1]
-    # MediaPipe reads this fully visible pinch as open for six frames after it closes; the plain
-    # reading alone starts the grasp 7 frames late, the average with the mirrored reading on time
+    # MediaPipe reads this second pinch as open for a few frames after it closes; the plain reading
+    # alone starts the grasp 4 frames late, the average with the mirrored reading on time
     plain, _ = track_recording(path, TrackerConfig(mirror=False), max_frames=end)
     both, _ = track_recording(path, max_frames=end)
-    assert plain.steps[0].grasp_frame - truth["pinch_close_frame"] > 3
-    assert abs(both.steps[0].grasp_frame - truth["pinch_close_frame"]) <= 3
+    assert plain.steps[1].grasp_frame - truth["pinch_close_frame"] > 3
+    assert abs(both.steps[1].grasp_frame - truth["pinch_close_frame"]) <= 3
 
 
 def test_a_mirrored_reading_maps_back_to_the_plain_pixels():

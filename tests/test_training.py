@@ -118,3 +118,32 @@ def test_cli_train_runs_and_reports_bad_input(tiny_dataset, tmp_path, capsys):
             "--validate-every", "3", "--validation-samples", "1", "--device", "cpu", "--out", str(tmp_path / "p.pt")]
     assert main(args) == 0
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["steps"] == 3
+
+
+def test_place_given_pick_selection_scores_every_validation_sample(tiny_dataset, tmp_path):
+    from handfold.policy import Policy
+    from handfold.training import place_given_pick_error
+
+    config = replace(TINY, steps=30, validate_every=10, lr=1e-3, select_on="val_place_given_pick")
+    train(tiny_dataset, tmp_path / "s.pt", config, device="cpu", progress=False)
+    vals = [r for r in _log(run_paths(tmp_path / "s.pt")["log"]) if "val_error" in r]
+    val = tiny_dataset["validation"]
+    assert all(r["val_place_samples"] == len(val["pick"]) for r in vals)
+    # the best checkpoint is the one of lowest place error given the pick, whatever val_error said
+    model, data = load_checkpoint(run_paths(tmp_path / "s.pt")["best"], architecture="picktoplace")
+    assert data["val_place_given_pick"] == min(r["val_place_given_pick"] for r in vals)
+    figures = [r["val_place_given_pick"] for r in vals]
+    assert [r["best"] for r in vals] == [i == 0 or f < min(figures[:i]) for i, f in enumerate(figures)]
+    # the batched figure is the policy's own place for each demonstrated pick
+    policy = Policy(model, search="exhaustive")
+    errors = []
+    for i in range(len(val["pick"])):
+        place = policy.place_given(val["observation"][i].astype(np.float32), np.rint(val["pick"][i]), val["mask"][i]).place
+        errors.append(float(np.sum((place - val["place"][i]) ** 2)))
+    again = place_given_pick_error(model, tiny_dataset, batch_size=3)
+    assert again["val_place_given_pick"] == pytest.approx(np.mean(errors))
+    assert again["val_place_within"] == pytest.approx(np.mean(np.array(errors) <= 9.0))
+    with pytest.raises(ValueError, match="select_on"):
+        TrainConfig(select_on="loss")
+    with pytest.raises(ValueError, match="no pick input"):
+        TrainConfig.for_model(ModelConfig(architecture="pickplace"), select_on="val_place_given_pick")

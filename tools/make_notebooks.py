@@ -123,7 +123,9 @@ show(frame, f"crumpled (seed {seed}): coverage {m.coverage:.2f}, IoU {m.iou:.2f}
 The privileged demonstrator (`ScriptedDemonstrator`, the *oracle*) knows where every particle is.
 It smooths by pulling a visible point of the cloth to where that very point belongs in the
 best-fitting flat square (trying a few candidates on a copy of the simulation), then folds corner to
-corner twice. It made the shipped recordings.
+corner twice. It is a fine planner and a poor teacher: what it does depends on which particle is
+which, which no camera shows, so section 4b's demonstrator, which only sees, performs the shipped
+recordings and is the evaluation's Human.
 """),
     ("code", """
 demo = ScriptedDemonstrator(world, seed=seed, max_actions=max_actions)
@@ -182,7 +184,7 @@ depth and IR images of a frame, the camera model and the cloth's size) and never
 in mind a square of the cloth's size fitted to the outline it sees, pulls the cloth edge into the
 largest uncovered part of that square, and folds once the cloth covers 96% of its area. Below, from
 the same crumpled start: its view (height above the table, the square it aims for, its next pull),
-then both demonstrators' coverage after each action.
+then both demonstrators' coverage after each action. It performed the shipped recordings.
 """),
     ("code", """
 from handfold.world import SeeingDemonstrator, View
@@ -665,8 +667,9 @@ This notebook:
 2. trains it: Adam (the paper's lr 1e-4; the short CPU runs here use 1e-3), batch 16, BCE with
    logits against a Gaussian at the place, half of each batch a **negative** (a random pick with an
    all-zero target, so the network learns that most picks lead nowhere);
-3. plots the training loss and the validation error (the squared pixel error of the full
-   pick-and-place choice, on validation episodes);
+3. plots the training loss and two validation figures on the validation episodes: the squared
+   pixel error of the full pick-and-place choice, and how often the place given the demonstrated
+   pick lands within 3 px of the demonstrated place (what picks the best checkpoint);
 4. shows place heatmaps for a good and a bad pick, the pick map over the whole cloth, and predicted
    vs demonstrated actions on validation observations.
 
@@ -681,8 +684,11 @@ training and at test time (it used 3 and 2); every mask pixel is a candidate at 
 every 2nd) and a coarse-to-fine search finds the best one at a quarter of the cost (it screens in
 bfloat16 where the CPU has native units for it, and re-scores the best picks in float32); validation scores
 every 2nd, as the paper; the dataset leaves out the demonstrator's touch-ups that move the cloth
-less than 1.9 cm (notebook 02: with them, the policy learned to nudge); checkpoints carry their
-config and load with `torch.load(weights_only=True)`; training resumes exactly after an interruption.
+less than 1.9 cm (notebook 02: with them, the policy learned to nudge); the best checkpoint is the
+one whose place, given the demonstrated pick, is closest on every validation sample (the full
+choice's error charges a whole corner-to-corner distance for picking another, equally good,
+corner); checkpoints carry their config and load with `torch.load(weights_only=True)`; training
+resumes exactly after an interruption.
 """),
     ("parameters", """
 output_dir = "../outputs"
@@ -697,7 +703,8 @@ depth = 3
 skips = True              # the textbook U-Net; False is the paper's network
 lr = 1e-3
 validate_every = 500
-validation_samples = 8    # validation observations scored at each validation (0: all)
+validation_samples = 8    # validation observations scored by the full choice at each validation (0: all)
+select_on = "val_place_given_pick"  # what picks the best checkpoint (as the shipped one); or "val_error"
 shipped_checkpoint = "../data/checkpoints/picktoplace.pt"  # shown next to this run's when present
 seed = 0
 """),
@@ -742,27 +749,29 @@ print("parameters:", count_parameters(net), "| output:", tuple(net(x, x).shape))
     ("md", """
 ## 2. Training
 
-`train` writes the best checkpoint (lowest validation error), a `last` checkpoint to resume from,
+`train` writes the best checkpoint (by `select_on`), a `last` checkpoint to resume from,
 and a JSON-lines log. From the shell: `handfold train --model picktoplace --data DIR --steps N --out CKPT`.
 """),
     ("code", """
 config = TrainConfig(model=model_config, steps=steps, lr=lr, validate_every=validate_every,
-                     validation_samples=validation_samples, log_every=10, seed=seed)
+                     validation_samples=validation_samples, log_every=10, seed=seed, select_on=select_on)
 checkpoint = out / "03_picktoplace.pt"
 summary = train(data, checkpoint, config, resume=False)
 print({k: summary[k] for k in ("steps", "final_loss", "best_val_error", "seconds", "device")})
 log = [json.loads(line) for line in run_paths(checkpoint)["log"].read_text().splitlines()]
 losses = [(r["step"], r["loss"]) for r in log if "loss" in r]
-vals = [(r["step"], r["val_error"]) for r in log if "val_error" in r]
-fig, ax = plt.subplots(1, 2, figsize=(10, 3))
+vals = [r for r in log if "val_error" in r]
+fig, ax = plt.subplots(1, 3, figsize=(14, 3))
 ax[0].plot(*zip(*losses)); ax[0].set_xlabel("step"); ax[0].set_ylabel("BCE loss"); ax[0].set_yscale("log")
-ax[1].plot(*zip(*vals), "o-"); ax[1].set_xlabel("step"); ax[1].set_ylabel("val. squared error (px$^2$)")
+ax[1].plot([r["step"] for r in vals], [r["val_error"] for r in vals], "o-")
+ax[1].set_xlabel("step"); ax[1].set_ylabel("full choice: squared error (px$^2$)")
+ax[2].plot([r["step"] for r in vals], [r["val_place_within"] for r in vals], "o-")
+ax[2].set_xlabel("step"); ax[2].set_ylabel("place given pick within 3 px"); ax[2].set_ylim(0, 1)
 plt.tight_layout(); plt.show()
 """),
     ("md", """
 ## 3. Place maps for chosen picks, and the pick map
 
-For a validation observation: the place probabilities for the demonstrated pick and for two other
 For a validation observation: the place probabilities for the demonstrated pick and for a pick far
 from it (a good pick's map has a confident peak; a bad pick's map stays dark, which is what the
 negatives taught), then the score of every pick on the cloth (its place map's maximum) and the
@@ -841,8 +850,9 @@ reproduces its Tables I and II:
 
 1. the protocol: tasks, initial configurations, metrics, seeds;
 2. the runs: every method, every configuration, in parallel processes;
-3. Table I (from crumpled) and Table II (from smooth), the paper's numbers beside ours, with a 95%
-   interval on each success rate (15 episodes are few);
+3. Table I (from crumpled, and a second group from held-out crumpled starts) and Table II (from
+   smooth), the paper's numbers beside ours, with a 95% interval on each success rate (15 episodes
+   are few);
 4. the metrics over a successful and a failed episode (the paper's metric plot);
 5. a gallery of initial and best states per method;
 6. the baseline's typical failure, a pick and a place that do not correspond, next to PickToPlace's
@@ -850,17 +860,20 @@ reproduces its Tables I and II:
 7. what the comparison shows about conditioning the place on the pick;
 8. where PickToPlace falls short: its place prediction, given the demonstrator's own picks.
 
-Methods: **Human** (the scripted demonstrator, the world's stand-in for the paper's person; it is
-privileged: it reads the particles), **PickToPlace**, **Pick+Place**, and **Random** (a random pick
-on the cloth, a random place in the workspace), a floor the paper left out.
+Methods: **Human** (the seeing demonstrator, the world's stand-in for the paper's person: it acts on
+the camera's depth and IR frames alone, and it made the demonstrations the networks learned from),
+**PickToPlace**, **Pick+Place**, and **Random** (a random pick on the cloth, a random place in the
+workspace), a floor the paper left out. The privileged planner that reads the simulator's particles
+can be added as the method `oracle`, for comparison.
 """),
     ("parameters", """
 output_dir = "../outputs"
 methods = ["human", "picktoplace", "pickplace", "random"]
-tasks = ["full", "smooth"]
+tasks = ["full", "smooth", "heldout"]
 configurations = [0, 1, 2]  # the full task's initial configurations (the paper: three)
 runs = 5                    # full task: runs per configuration (the paper: 5); more narrows the intervals
 smooth_runs = 30            # smooth task: runs of its one configuration (the paper: 5; see section 1)
+heldout_runs = 20           # held-out task: crumpled starts, one seed each, that no demonstration used
 steps = 15                  # actions per episode (the paper: 15)
 workers = 2                 # episodes run in parallel processes
 seed = 0
@@ -903,16 +916,20 @@ print("methods:", [METHOD_LABELS[m] for m in methods], "| checkpoints:", checkpo
 ## 1. The protocol
 
 **Tasks** (the paper's "Tasks"). *Full*: start from one of three fixed crumpled configurations;
-before each run a person re-creates it approximately, which here is a small random shift and turn
-of the same crumpled cloth (`handfold.world.evaluation_configuration`); 5 runs each, 15 steps.
-*Smooth initial*: start from a flat cloth, to see folding on its own. The paper ran it 5 times; we
-run it `smooth_runs` = 30 times by default. Five runs cannot tell a method that folds half the time
-from one that never does: 0/5 has the 95% interval [0, 0.43]. Section 4 shows what the paper's first
-5 runs alone would have said.
+before each run a person re-creates it approximately, which here is the configuration's crumple
+re-done with small variations, then a small shift and turn
+(`handfold.world.evaluation_configuration`); 5 runs each, 15 steps. Each run is its own heap (not a
+rigid copy of the first), so the 15 runs are 15 independent starts, three groups of near neighbours.
+*Held-out*: `heldout_runs` = 20 crumpled starts, each from its own seed that no demonstration, tuning
+run or benchmark used: the same task on cloths nobody chose. *Smooth initial*: start from a flat
+cloth, to see folding on its own. The paper ran it 5 times; we run it `smooth_runs` = 30 times by
+default. Five runs cannot tell a method that folds half the time from one that never does: 0/5 has
+the 95% interval [0, 0.43]. Section 4 shows what the paper's first 5 runs alone would have said.
 
 **An episode**: measure the start; then 15 times observe (the camera frame through the same
 observation function as the dataset: workspace crop, IR mask, height above the table, 64x64),
 decide, pick and place, let the cloth settle, measure. Human stops once it has folded twice.
+Human sees the same noisy camera frame as the learned policies.
 
 **Metrics** (the paper's "Metrics"), per step on the top-down cloth mask: *coverage* (mask area
 over the flat cloth's) and *IoU* with the goal triangle after the best translation and rotation.
@@ -949,7 +966,8 @@ first). From the shell, one method and task at a time:
 """),
     ("code", """
 started = time.perf_counter()
-results = evaluate_protocol(methods, tasks, runs={"full": runs, "smooth": smooth_runs}, configurations=configurations,
+results = evaluate_protocol(methods, tasks, runs={"full": runs, "smooth": smooth_runs, "heldout": heldout_runs},
+                            configurations=configurations,
                             steps=steps, seed=seed, checkpoints=checkpoints_used, workers=workers, keep_images=True)
 wall = time.perf_counter() - started
 episodes = sum(len(e.records) for by_method in results.values() for e in by_method.values())
@@ -966,18 +984,29 @@ for task, by_method in results.items():
 Per configuration and the mean, as the paper's Table I: successes out of the runs (the mean row:
 the mean count per configuration, as the paper prints it), our success rate with its 95% Wilson
 interval, the mean best IoU and the mean ISC; the paper's numbers beside. The paper had no Random.
+Every run is an independent start (the `starts` column), so the intervals count episodes.
 """),
     ("code", """
 if "full" in results:
     display(Markdown(format_table(table_rows(results["full"], "full"))))
 """),
     ("md", """
+The second group of Table I: the held-out crumpled starts, one episode each. The three fixed
+configurations could happen to suit a method; these say whether the figures above hold on cloths
+nobody picked.
+"""),
+    ("code", """
+if "heldout" in results:
+    display(Markdown(format_table(table_rows(results["heldout"], "heldout"))))
+"""),
+    ("md", """
 Where the full task is won or lost: folding starts from a smooth cloth, so first the crumpled
 cloth must be smoothed. Below, per method, the actions each episode takes before its coverage first
 reaches 0.9 (all of them when it never does): the coverage they gain on average, the share that
 lose more than 0.02 (a move that rumples the cloth, or a fold made too early), and how many
-episodes get there. The demonstrator smooths with look-ahead on the true particles; the learned
-policy has to imitate that from the few dozen smoothing moves of its ten demonstrations.
+episodes get there. The demonstrator pulls the cloth's outline out into the gaps of a square it
+fits to the mask; the learned policy has to imitate that from the few dozen smoothing moves of its
+ten demonstrations.
 """),
     ("code", """
 if "full" in results:
@@ -1069,12 +1098,10 @@ PickToPlace has two halves: a **place** predicted for a pick, and the **pick rul
 whose place map peaks highest). Two measurements tell which half fails, and on which moves.
 
 **The demonstrator's pick, the network's place** (the diagnostic method `human_pick`, not one of the
-paper's): in each full-task episode the demonstrator plans its next action on the cloth as it lies,
+paper's): in each full-task episode the demonstrator chooses its next action on the camera frame,
 the network is given that pick (seen through the camera) and chooses the place. If this does no
 better than PickToPlace, the pick rule is not what loses the task. From the shell:
-`handfold evaluate --method human_pick --task full --runs 5 --json OUT`. It runs several times
-longer than Human: the demonstrator plans every action with its look-ahead, and Human's episodes
-end once its cloth is folded, after a few smoothing moves, where these smooth on for most steps.
+`handfold evaluate --method human_pick --task full --runs 5 --json OUT`.
 """),
     ("code", """
 from handfold.evaluation import evaluate, format_human_pick_rows, human_pick_rows
@@ -1092,9 +1119,9 @@ else:
 """),
     ("md", """
 The second table compares, action by action, the network's place with the place the demonstrator
-meant for the same pick on the same cloth, by phase. The demonstrator's smoothing pulls bring a
-particle to where it belongs in the flat square it fits to the cloth; the folds lay a corner on the
-opposite one. Read the last column with it: a pick the network scores near 0 is one it treats as
+meant for the same pick on the same cloth, by phase. The demonstrator's smoothing pulls take the
+outline next to the largest gap of the square it fits to the cloth's mask out across that gap; the
+folds lay a corner on the opposite one. Read the last column with it: a pick the network scores near 0 is one it treats as
 a negative (trained towards an empty place map), so the argmax of its map says little; the network
 has learned neither that the pick is good nor where it goes.
 
@@ -1106,9 +1133,7 @@ share near 0 means the policy would choose it; well above 0, the network treats 
 to treat the negative picks). The phase is read off the order of the actions: a demonstration's
 last two are its folds (`handfold.evaluation.diagnostics`). The split into training and held-out
 actions is the checkpoint's only on the dataset it was trained on; a dataset with another content
-hash is warned about. The shipped checkpoint's hash predates a re-tracking of the episodes that
-changed only the recorded frame numbers (`data_note` in `data/checkpoints/picktoplace.json`): its
-observations, masks, picks and places are the ones it was trained on, so that warning is expected.
+hash is warned about.
 """),
     ("code", """
 import glob
@@ -1137,14 +1162,13 @@ if "picktoplace" in checkpoints_used:
 """),
     ("md", """
 How to read it. Training rows show what the network fitted; validation rows, demonstrations it
-never saw, show what it learned. A place that generalises for folds but not for smoothing means the
-network learned the fold (a corner onto the opposite corner is visible in the depth image) and
-memorised the smoothing pulls: where a bunched particle belongs depends on which particle it is,
-which the demonstrator reads off the simulation and the 64x64 depth view does not show. With a
-few dozen such pulls in ten demonstrations there is little general to learn, and in our runs 35
-demonstrations did no better on the held-out pulls (README, "Where the reproduction stands"). A
-closed-loop `human_pick` no better than PickToPlace then says the same from the other side: even
-given the right pick, the place is wrong, and more so on the states the policy's own moves lead to.
+never saw, show what it learned. The demonstrator's places follow from what the camera shows (a
+fold lays a corner on the opposite one; a smoothing pull takes the outline across the gap next to
+it), so they can be learned from the depth image; a place that generalises for folds but not for
+smoothing says that a few dozen pulls in ten demonstrations were too few to learn the pull from, or
+that the pick's place depends on more of the image than the network takes in. A closed-loop
+`human_pick` no better than PickToPlace says the same from the other side: even given the right
+pick, the place is wrong, and more so on the states the policy's own moves lead to.
 """),
     ("md", """
 ## 9. What the comparison shows
@@ -1166,7 +1190,7 @@ barely overlap. The cell below states what this run found. Three things to look 
 
 To see which ingredient matters, `handfold.evaluation.ablations` trains and evaluates variants one
 parameter away: no negatives, no augmentation, ground-truth instead of tracked actions, and 5 / 10
-demonstrations (`python -m handfold.evaluation.ablations --help`); they take a training run each,
+demonstrations (`handfold ablate -h`); they take a training run each,
 so they are not run here.
 """),
     ("code", """
@@ -1189,7 +1213,7 @@ for task in results:
     ("code", """
 summary = protocol_document(results, {
     "parameters": {"methods": methods, "tasks": tasks, "configurations": configurations, "runs": runs,
-                   "smooth_runs": smooth_runs, "human_pick_runs": human_pick_runs, "diagnostic_actions": diagnostic_actions,
+                   "smooth_runs": smooth_runs, "heldout_runs": heldout_runs, "human_pick_runs": human_pick_runs, "diagnostic_actions": diagnostic_actions,
                    "steps": steps, "workers": workers, "seed": seed, "checkpoints": checkpoints_used},
     "wall_s": wall, "paper": PAPER_RESULTS, "first_fold_iou": fold_summary,
     "human_pick": None if human_pick is None else {k: v for k, v in human_pick.to_dict().items() if k != "records"},

@@ -29,8 +29,11 @@ import sys
 import time
 from pathlib import Path
 
-#: The demonstrators `demonstrate` and `synthesize` can run (handfold.synthetic.DEMONSTRATORS).
+#: The demonstrators `demonstrate` and `synthesize` can run, and the default (the one that made the
+#: shipped recordings); as handfold.synthetic's DEMONSTRATORS and DEFAULT_DEMONSTRATOR, kept here so
+#: that parsing the command line imports no simulator.
 DEMONSTRATOR_CHOICES = ("seeing", "oracle")
+DEFAULT_DEMONSTRATOR = "seeing"
 
 
 def _course(args: argparse.Namespace) -> int:
@@ -185,7 +188,7 @@ def _train(args: argparse.Namespace) -> int:
         config = TrainConfig.for_model(model, steps=args.steps, lr=args.lr, batch_size=args.batch_size,
                                        validate_every=args.validate_every,
                                        validation_samples=args.validation_samples, seed=args.seed,
-                                       precision=args.precision, **options)
+                                       precision=args.precision, select_on=args.select_on, **options)
         summary = train(args.data, args.out, config, device=args.device, resume=not args.restart)
     except (DatasetError, CheckpointError, ValueError, OSError) as err:
         print(f"handfold train: {err}", file=sys.stderr)
@@ -287,9 +290,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("demonstrate", help="run a demonstrator from a crumpled cloth")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--max-actions", type=int, default=15)
-    p.add_argument("--demonstrator", choices=DEMONSTRATOR_CHOICES, default="seeing",
-                   help="seeing: acts on camera frames alone; oracle: the privileged planner that reads the "
-                        "particles and looks ahead (it made the shipped recordings)")
+    p.add_argument("--demonstrator", choices=DEMONSTRATOR_CHOICES, default=DEFAULT_DEMONSTRATOR,
+                   help="seeing (default; made the shipped recordings): acts on camera frames alone; "
+                        "oracle: the privileged planner that reads the particles and looks ahead")
     p.add_argument("--json", help="write the episode (metrics per step, actions) to this file")
     p.set_defaults(func=_demonstrate)
     p = sub.add_parser("synthesize", help="record synthetic rendered-hand demonstration videos")
@@ -300,8 +303,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-actions", type=int, default=15)
     p.add_argument("--workers", type=int, default=1, help="episodes recorded in parallel processes")
     p.add_argument("--overwrite", action="store_true", help="re-record episodes that already exist")
-    p.add_argument("--demonstrator", choices=DEMONSTRATOR_CHOICES, default="oracle",
-                   help="seeing: acts on camera frames alone; oracle: the privileged planner")
+    p.add_argument("--demonstrator", choices=DEMONSTRATOR_CHOICES, default=DEFAULT_DEMONSTRATOR,
+                   help="seeing (default; made the shipped recordings): acts on camera frames alone; "
+                        "oracle: the privileged planner that reads the particles")
     p.set_defaults(func=_synthesize)
     p = sub.add_parser("track", help="track the hand in a recording and extract its pick-and-place actions")
     p.add_argument("recording", help="a recording folder or a plain video file")
@@ -343,12 +347,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--precision", default="float32", choices=["float32", "bfloat16"],
                    help="bfloat16: forward pass under bfloat16 autocast, ~1.5x faster on CPUs with AMX")
+    p.add_argument("--select-on", default="val_error", choices=["val_error", "val_place_given_pick"],
+                   help="what picks the best checkpoint: the full selection's validation error, or "
+                        "(picktoplace) the place error given the demonstrated pick on every validation sample")
     p.add_argument("--device", help="cpu or cuda (default: cuda when present)")
     p.add_argument("--restart", action="store_true", help="ignore CKPT.last.pt and start over")
     p.set_defaults(func=_train)
     p = sub.add_parser("evaluate", help="run a method closed-loop in the cloth world with the paper's protocol")
-    p.add_argument("--method", required=True, help="human, picktoplace, pickplace, random, seeing (the seeing demonstrator), or the diagnostic human_pick (the demonstrator's pick, PickToPlace's place)")
-    p.add_argument("--task", default="full", help="full (from the crumpled configurations) or smooth")
+    p.add_argument("--method", required=True, help="human (the seeing demonstrator), picktoplace, pickplace, random, oracle (the privileged "
+                        "planner), or the diagnostic human_pick (the demonstrator's pick, PickToPlace's place)")
+    p.add_argument("--task", default="full", help="full (from the crumpled configurations), smooth, or heldout "
+                                                  "(each run from its own crumpled seed no demonstration uses)")
     p.add_argument("--runs", type=int, default=5, help="runs per initial configuration")
     p.add_argument("--configurations", type=int, nargs="+", help="full task: which of 0 1 2 (default all)")
     p.add_argument("--steps", type=int, default=15, help="actions per episode")

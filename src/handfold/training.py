@@ -14,7 +14,11 @@ half of each batch a negative pick with an all-zero target (`PickPlaceDataset` m
 validation every `validate_every` steps. Validation error = mean over validation samples of the
 squared pixel error of the full pick-and-place selection (the `Policy`, mask subsampled by
 `validation_stride`, 2 as the paper): |pick - demonstrated pick|^2 + |place - demonstrated place|^2
-in 64x64 pixels^2.
+in 64x64 pixels^2. PickToPlace is also scored on its place given the demonstrated pick, over every
+validation sample (`place_given_pick_error`, one forward pass each); `select_on` says which figure
+picks the best checkpoint. The full selection's error charges a whole corner-to-corner distance for
+choosing another, equally good, pick, and on a few dozen samples it is noise; the place given the
+pick is what the network is trained to predict.
 
 The Pick+Place baseline trains with the same loop, data and budget: its two output channels are
 fitted to Gaussians at the demonstrated pick and place (BCE with logits, summed), from the
@@ -47,6 +51,8 @@ from .policy import make_policy
 
 
 PRECISIONS = ("float32", "bfloat16")
+#: Validation figures a run can select its best checkpoint on (`TrainConfig.select_on`).
+SELECTIONS = ("val_error", "val_place_given_pick")
 
 
 @dataclass(frozen=True)
@@ -67,6 +73,9 @@ class TrainConfig:
     #: 1.5x the steps/s on a CPU with AMX (benchmarks/training.py, width 8, batch 16); validation is
     #: float32 either way
     precision: str = "float32"
+    #: the validation figure that picks the best checkpoint: "val_error" (the full selection's error)
+    #: or "val_place_given_pick" (PickToPlace only: the place error given the demonstrated pick)
+    select_on: str = "val_error"
 
     def __post_init__(self) -> None:
         for name in ("steps", "batch_size", "validate_every", "validation_stride", "log_every"):
@@ -78,6 +87,11 @@ class TrainConfig:
             raise ValueError(f"precision must be one of {PRECISIONS}, got {self.precision!r}")
         if not 0.0 <= self.negative_ratio <= 1.0:
             raise ValueError(f"negative_ratio must lie in [0, 1], got {self.negative_ratio}")
+        if self.select_on not in SELECTIONS:
+            raise ValueError(f"select_on must be one of {SELECTIONS}, got {self.select_on!r}")
+        if self.model.architecture == "pickplace" and self.select_on == "val_place_given_pick":
+            raise ValueError("the Pick+Place baseline has no pick input, so it cannot be selected on its place "
+                             "given the pick: use select_on='val_error'")
         if self.model.architecture == "pickplace" and self.negative_ratio != 0:
             raise ValueError("the Pick+Place baseline has no pick input, so it trains without negatives: "
                              f"negative_ratio must be 0, got {self.negative_ratio}")
@@ -157,6 +171,35 @@ def validation_error(policy, stored: StoredDataset, samples: int = 0, stride: in
     pick_mse, place_mse = float(np.mean(pick_se)), float(np.mean(place_se))
     return {"val_error": pick_mse + place_mse, "val_pick_se": pick_mse, "val_place_se": place_mse,
             "val_samples": int(len(index))}
+
+
+def place_given_pick_error(model, stored: StoredDataset, batch_size: int = 64) -> dict[str, float]:
+    """PickToPlace's place given the demonstrated pick, on every validation sample (augmented copies
+    included): the mean squared error (64x64 px^2) of its place map's argmax, and the share within
+    `handfold.evaluation.WITHIN_PX` pixels. One forward pass per sample, in batches."""
+    from .dataset import gaussian_heatmaps
+    from .evaluation.diagnostics import WITHIN_PX
+
+    val = stored["validation"]
+    n = len(val["pick"])
+    if n == 0:
+        raise ValueError(f"dataset {stored.path} has no validation samples to validate on")
+    size, sigma = model.config.image_size, model.config.sigma
+    device = next(model.parameters()).device
+    errors = []
+    with torch.inference_mode():
+        for start in range(0, n, batch_size):
+            part = slice(start, min(n, start + batch_size))
+            picks = np.rint(val["pick"][part].astype(np.float64))
+            obs = torch.from_numpy(val["observation"][part].astype(np.float32))[:, None]
+            maps = torch.from_numpy(gaussian_heatmaps(picks, size, sigma))[:, None]
+            logits = model.body(torch.cat([obs, maps], dim=1).to(device))[:, 0].flatten(1)
+            flat = logits.argmax(dim=1).cpu().numpy()
+            found = np.stack([flat % size, flat // size], axis=1).astype(np.float64)
+            errors.append(np.sum((found - val["place"][part].astype(np.float64)) ** 2, axis=1))
+    se = np.concatenate(errors)
+    return {"val_place_given_pick": float(se.mean()), "val_place_within": float(np.mean(se <= WITHIN_PX**2)),
+            "val_place_samples": int(n)}
 
 
 def _saved_config(saved) -> "TrainConfig | None":
@@ -245,9 +288,11 @@ def train(data: str | Path | StoredDataset, out: str | Path, config: TrainConfig
                 if step % config.validate_every == 0 or step == config.steps:
                     model.eval()
                     metrics = validation_error(policy, stored, config.validation_samples, config.validation_stride)
-                    improved = metrics["val_error"] < best_error
+                    if config.model.architecture == "picktoplace":
+                        metrics.update(place_given_pick_error(model, stored))
+                    improved = metrics[config.select_on] < best_error
                     if improved:
-                        best_error = metrics["val_error"]
+                        best_error = metrics[config.select_on]
                         save_checkpoint(paths["best"], model, {**extra_common, "step": step, **metrics})
                     log.write(json.dumps({"step": step, **metrics, "best": improved}) + "\n")
                 log.flush()

@@ -3,19 +3,20 @@
 Each method is an *actor*: `act(world)` chooses one pick-and-place for the cloth the world holds now,
 executes it, and returns what it did as a JSON-able dict (None once the method has finished).
 
-- **Human** is the scripted demonstrator (`handfold.world.ScriptedDemonstrator`), the world's stand-in
-  for the paper's human: privileged (it reads the particles), it stops once it has folded twice.
+- **Human** is the seeing demonstrator (`handfold.world.SeeingDemonstrator`), the world's stand-in
+  for the paper's human and the demonstrator that made the shipped recordings: it is handed the
+  camera's frames only (depth and IR, with the sensor noise the learned policies see), never the
+  particles, and it stops once it has folded twice.
 - **PickToPlace** and **Pick+Place** are the learned policies of `handfold.policy`: they see only the
   camera's frame, through the dataset's observation function, exactly as at training time.
 - **Random** is the floor: a uniformly random pick on the cloth mask and a uniformly random place in
   the workspace (64x64 observation pixels), mapped to the table as the learned policies' are.
-- **seeing** is the seeing demonstrator (`handfold.world.SeeingDemonstrator`): a "human" that is
-  handed the camera's frames only (depth and IR), never the particles, so that what it demonstrates
-  can be imitated from the observation. Not yet one of the paper's rows: the shipped recordings and
-  checkpoints were made with the privileged Human.
+- **oracle** is the privileged planner (`handfold.world.ScriptedDemonstrator`), for comparison only:
+  it reads the particles (which side is up, which particle is which) and looks ahead on copies of
+  the simulation, so what it does cannot be imitated from the camera. Not one of the paper's rows.
 - **human_pick** is a diagnostic, not one of the paper's methods (`PAPER_METHODS`): the demonstrator
-  chooses the pick it would make on the cloth as it lies, and PickToPlace's network chooses the
-  place for that pick from the camera frame (`Policy.place_given`). It separates the two halves of
+  chooses the pick it would make on the frame it is shown, and PickToPlace's network chooses the
+  place for that pick from the same frame (`Policy.place_given`). It separates the two halves of
   PickToPlace: if the full task still fails with the demonstrator's picks, the place prediction is
   what falls short, not the rule that picks.
 
@@ -36,12 +37,12 @@ if TYPE_CHECKING:  # the policy module imports torch; methods import it only for
     from ..policy import Policy
 
 #: Method names, in the order tables list them.
-METHODS = ("human", "picktoplace", "pickplace", "random", "human_pick", "seeing")
+METHODS = ("human", "picktoplace", "pickplace", "random", "human_pick", "oracle")
 #: The methods of the paper's tables (and Random, the floor): what the protocol runs by default.
 PAPER_METHODS = ("human", "picktoplace", "pickplace", "random")
 #: How the paper (and the tables) name each method.
 METHOD_LABELS = {"human": "Human", "picktoplace": "PickToPlace", "pickplace": "Pick+Place", "random": "Random",
-                 "human_pick": "Human pick + PickToPlace place", "seeing": "Seeing demonstrator"}
+                 "human_pick": "Human pick + PickToPlace place", "oracle": "Privileged planner"}
 #: Learned method -> the checkpoint architecture it loads.
 LEARNED_METHODS = {"picktoplace": "picktoplace", "pickplace": "pickplace", "human_pick": "picktoplace"}
 #: Where the shipped checkpoints live, relative to the repository root.
@@ -154,24 +155,9 @@ class PolicyActor:
 
 
 class HumanActor:
-    """The scripted demonstrator; finished (None) once it has folded twice or used its actions."""
-
-    def __init__(self, world: ClothWorld, seed: int, max_actions: int) -> None:
-        self.demonstrator = ScriptedDemonstrator(world, seed=seed, max_actions=max_actions)
-
-    def act(self, world: ClothWorld) -> dict | None:
-        if world is not self.demonstrator.world:
-            raise ValueError("a HumanActor acts only on the world it was made for")
-        action = self.demonstrator.step()
-        if action is None:
-            return None
-        return {"pick_xy": action.pick.tolist(), "place_xy": action.place.tolist(),
-                "grasp_width": float(action.grasp_width), "phase": action.phase}
-
-
-class SeeingActor:
-    """The seeing demonstrator, which decides from the world's camera frame alone, with the sensor
-    noise the learned policies see."""
+    """The seeing demonstrator (the evaluation's Human), which decides from the world's camera frame
+    alone, with the sensor noise the learned policies see; finished (None) once it has folded twice
+    or used its actions."""
 
     def __init__(self, world: ClothWorld, seed: int, max_actions: int) -> None:
         self.demonstrator = SeeingDemonstrator.for_world(world, seed=seed, max_actions=max_actions)
@@ -184,35 +170,52 @@ class SeeingActor:
                 "grasp_width": float(action.grasp_width), "phase": action.phase}
 
 
+class OracleActor:
+    """The privileged planner (reads the particles, looks ahead); finished (None) once it has folded
+    twice or used its actions."""
+
+    def __init__(self, world: ClothWorld, seed: int, max_actions: int) -> None:
+        self.demonstrator = ScriptedDemonstrator(world, seed=seed, max_actions=max_actions)
+
+    def act(self, world: ClothWorld) -> dict | None:
+        if world is not self.demonstrator.world:
+            raise ValueError("an OracleActor acts only on the world it was made for")
+        action = self.demonstrator.step()
+        if action is None:
+            return None
+        return {"pick_xy": action.pick.tolist(), "place_xy": action.place.tolist(),
+                "grasp_width": float(action.grasp_width), "phase": action.phase}
+
+
 class HumanPickActor:
     """The "human_pick" diagnostic: the demonstrator's pick, the network's place for it.
 
-    Each step the demonstrator plans its next action on the cloth as it lies (privileged, as Human);
-    its pick is seen through the camera (table point -> camera pixel -> observation pixel, then the
-    nearest pixel of the cloth mask: the point often lies a pixel or two off the mask's edge; the
-    record's `pick_snap_px` says how far), and PickToPlace's network gives the
-    place for that pick. The action is executed as the learned policy's are: both pixels mapped to
-    the table through the observed surface, the paper's grasp width. The demonstrator then counts
-    the action as its own (phase included), so it folds when it would have, and finishes after its
-    second fold.
+    Each step the world renders one (noisy) camera frame; the seeing demonstrator decides its next
+    action on that frame, its pick is seen through the camera (table point -> camera pixel ->
+    observation pixel, then the nearest pixel of the cloth mask: the point often lies a pixel or two
+    off the mask's edge; the record's `pick_snap_px` says how far), and PickToPlace's network gives
+    the place for that pick from the same frame. The action is executed as the learned policy's are:
+    both pixels mapped to the table through the observed surface, the paper's grasp width. The
+    demonstrator then counts the action as its own (phase included), so it folds when it would
+    have, and finishes after its second fold.
     """
 
     def __init__(self, world: ClothWorld, seed: int, max_actions: int, policy: "Policy") -> None:
-        self.demonstrator = ScriptedDemonstrator(world, seed=seed, max_actions=max_actions)
+        self.demonstrator = SeeingDemonstrator.for_world(world, seed=seed, max_actions=max_actions)
         self.policy = policy
 
     def act(self, world: ClothWorld) -> dict | None:
         from ..dataset import ObservationGeometry, observe_frame, snap_to_mask
         from ..policy import decision_grasp_width
+        from ..world import View
 
         demonstrator = self.demonstrator
-        if world is not demonstrator.world:
-            raise ValueError("a HumanPickActor acts only on the world it was made for")
-        intended = demonstrator.next_action()
+        frame = world.render()
+        intended = demonstrator.decide(View.of(frame))
         if intended is None:
             return None
         camera = world.camera
-        observation = observe_frame(world.render(), camera)
+        observation = observe_frame(frame, camera)
         geometry = ObservationGeometry.of(camera, self.policy.size)
         seen = geometry.to_observation(camera.table_to_pixel(intended.pick))
         pick_px, snapped = snap_to_mask(seen, observation.mask, erosion=0)  # ValueError for an empty mask
@@ -238,8 +241,8 @@ def make_actor(method: str, world: ClothWorld, seed: int, max_actions: int, chec
     check_method(method)
     if method == "human":
         return HumanActor(world, seed, max_actions)
-    if method == "seeing":
-        return SeeingActor(world, seed, max_actions)
+    if method == "oracle":
+        return OracleActor(world, seed, max_actions)
     if method == "random":
         return PolicyActor(RandomPolicy(seed))
     if checkpoint is None:

@@ -13,10 +13,12 @@ the paper's:
 - **ISC**: the best coverage over all steps.
 
 **Tasks** (`TASKS`): ``full`` starts from the three fixed crumpled configurations of
-`handfold.world.evaluation_configuration`, each re-created for run r with a small perturbation, as a
-person resets the cloth; ``smooth`` starts from a flat cloth (`handfold.world.smooth` with seed
-``SMOOTH_SEED + run``: a pose near the table's centre, either side up). The paper: 3 x 5 runs and
-5 runs, 15 steps each.
+`handfold.world.evaluation_configuration`, each re-crumpled afresh for run r (the same crumple with
+small variations, then a small shift and turn), as a person re-creates the cloth by hand, so every
+run is an independent start near its configuration; ``smooth`` starts from a flat cloth
+(`handfold.world.smooth` with seed ``SMOOTH_SEED + run``: a pose near the table's centre, either
+side up); ``heldout`` starts run r from its own crumpled seed ``HELDOUT_SEED + run``, which no
+demonstration, tuning run or benchmark uses. The paper: 3 x 5 runs and 5 runs, 15 steps each.
 
 **Seeds**: an episode's seed (the camera's noise, the demonstrator's and Random's draws) is a
 function of (seed, task, configuration, run) and not of the method, so every method starts from the
@@ -41,27 +43,33 @@ from typing import Iterator, Mapping, Sequence
 
 import numpy as np
 
-from ..world import (EVALUATION_SEEDS, ClothState, ClothWorld, Metrics, SimulationError, episode_success,
-                     evaluation_configuration, smooth)
+from ..world import (EVALUATION_SEEDS, ClothState, ClothWorld, Metrics, SimulationError, crumpled,
+                     episode_success, evaluation_configuration, smooth)
 from .methods import METHOD_LABELS, METHODS, PAPER_METHODS, check_method, make_actor, resolve_checkpoint
 from .tables import wilson_interval
 
 #: Task name -> what it starts from.
-TASKS = {"full": "crumpled: the three fixed evaluation configurations", "smooth": "a smooth (flat) cloth"}
-#: How the paper names each task.
-TASK_LABELS = {"full": "Full task (crumpled initial configuration)", "smooth": "Smooth initial configuration"}
+TASKS = {"full": "crumpled: the three fixed evaluation configurations", "smooth": "a smooth (flat) cloth",
+         "heldout": "crumpled: a fresh seed per run that no demonstration, tuning or benchmark uses"}
+#: How the paper names each task (``heldout`` is ours: the paper had three configurations only).
+TASK_LABELS = {"full": "Full task (crumpled initial configuration)", "smooth": "Smooth initial configuration",
+               "heldout": "Full task from held-out crumpled starts"}
 #: The paper's protocol: runs per configuration and steps per episode.
 DEFAULT_RUNS = 5
 DEFAULT_STEPS = 15
 #: Run r of the smooth task starts from `smooth(world, SMOOTH_SEED + r)`.
 SMOOTH_SEED = 2000
+#: Run r of the held-out task starts from `crumpled(world, HELDOUT_SEED + r)`: the recordings use
+#: seeds 0-14, the evaluation configurations 1001-1003, the demonstrator's tuning 5000-5031 and its
+#: benchmark 20000-20049.
+HELDOUT_SEED = 40000
 #: Side (pixels) of the RGB snapshots of the workspace an episode keeps with `keep_images`.
 SNAPSHOT_SIZE = 128
 #: Seconds of one full-task episode per method (one core of a 2-core CPU, the shipped width-8
 #: checkpoints), to start the long ones first. human_pick: 104 s an episode, two workers on a 2-core
-#: AMD EPYC; seeing: 32 crumpled episodes in 105 s on two workers of the same EPYC (the others were
+#: AMD EPYC; human (the seeing demonstrator): 32 crumpled episodes in 105 s on two workers of the same EPYC (the others were
 #: measured on an Intel Xeon with AMX).
-_COST = {"human": 20.5, "picktoplace": 10.8, "pickplace": 3.9, "random": 4.8, "human_pick": 100.0, "seeing": 6.6}
+_COST = {"human": 6.6, "picktoplace": 10.8, "pickplace": 3.9, "random": 4.8, "human_pick": 100.0, "oracle": 20.5}
 FORMAT = "handfold-evaluation"
 PROTOCOL_FORMAT = "handfold-evaluation-protocol"
 VERSION = 1
@@ -75,7 +83,8 @@ def check_task(task: str) -> str:
 
 
 def task_configurations(task: str) -> tuple[int, ...]:
-    """The initial configurations of a task: 0-2 for ``full``, the single 0 for ``smooth``."""
+    """The initial configurations of a task: 0-2 for ``full``, the single 0 for ``smooth`` and
+    ``heldout`` (whose runs each start from their own seed)."""
     return tuple(range(len(EVALUATION_SEEDS))) if check_task(task) == "full" else (0,)
 
 
@@ -87,6 +96,8 @@ def initial_state(world: ClothWorld, task: str, configuration: int, run: int) ->
         raise ValueError(f"run must be an integer >= 0, got {run!r}")
     if task == "full":
         return evaluation_configuration(world, int(configuration), int(run))
+    if task == "heldout":
+        return crumpled(world, HELDOUT_SEED + int(run))
     return smooth(world, SMOOTH_SEED + int(run))
 
 
@@ -490,8 +501,8 @@ def evaluate(method: str, task: str, runs: int = DEFAULT_RUNS, configurations: S
              workers: int | None = None, progress: bool = True, keep_images: bool = False) -> Evaluation:
     """One method on one task (see `evaluate_protocol`)."""
     check_task(task)
-    if configurations is not None and task == "smooth" and tuple(configurations) != (0,):
-        raise ValueError(f"the smooth task has the single configuration 0, got {list(configurations)}")
+    if configurations is not None and task != "full" and tuple(configurations) != (0,):
+        raise ValueError(f"the {task} task has the single configuration 0, got {list(configurations)}")
     checkpoints = {method: checkpoint} if checkpoint is not None else None
     result = evaluate_protocol([method], [task], runs, configurations, steps, seed, checkpoints, workers,
                                progress, keep_images)

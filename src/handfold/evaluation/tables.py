@@ -72,6 +72,7 @@ def _row(task: str, method: str, label: str, configuration: int | None, records:
     paper = _paper(task, method, configuration)
     return {"task": task, "configuration": "mean" if configuration is None else configuration,
             "method": method, "label": label, "episodes": n,
+            "starts": len({(r.configuration, r.run) for r in records}),
             "runs": n // configurations if configuration is None else n,
             "successes": k / configurations if configuration is None else k,
             "success_rate": k / n, "success_low": low, "success_high": high,
@@ -115,14 +116,16 @@ def _count(value) -> str:
 
 def format_table(rows: Sequence[dict], isc: bool = True) -> str:
     """A Markdown table of `table_rows`: ours beside the paper's (success count out of runs, the
-    rate with its 95% interval, IoU, ISC unless `isc` is False)."""
-    head = ["configuration", "method", "success (ours)", "rate [95% CI]", "success (paper)", "IoU (ours)",
+    independent starts they came from, the rate with its 95% interval, IoU, ISC unless `isc` is
+    False). Every run of the protocol starts from its own cloth (a full-task run is re-crumpled, a
+    smooth or held-out one has its own seed), so each (configuration, run) is one start."""
+    head = ["configuration", "method", "success (ours)", "starts", "rate [95% CI]", "success (paper)", "IoU (ours)",
             "IoU (paper)"] + (["ISC (ours)", "ISC (paper)"] if isc else [])
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         config = "Mean" if r["configuration"] == "mean" else str(int(r["configuration"]) + 1)
         paper_success = "–" if r["paper_successes"] is None else f"{_count(r['paper_successes'])}/{r['paper_runs']}"
-        cells = [config, r["label"], f"{_count(r['successes'])}/{r['runs']}",
+        cells = [config, r["label"], f"{_count(r['successes'])}/{r['runs']}", str(r["starts"]),
                  f"{r['success_rate']:.2f} [{r['success_low']:.2f}, {r['success_high']:.2f}]", paper_success,
                  _number(r["iou"]), _number(r["paper_iou"])]
         if isc:

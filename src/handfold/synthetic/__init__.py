@@ -1,4 +1,4 @@
-"""Synthetic human demonstrations: a rendered hand performs the scripted demonstrator's actions.
+"""Synthetic human demonstrations: a rendered hand performs a demonstrator's actions (by default the seeing one).
 
 - `hand`: a procedural articulated hand (MuJoCo MJCF), its open and solved pinch poses;
 - `scene`: the hand rendered from the world's camera and composed with the cloth (depth, shadow);

@@ -32,7 +32,7 @@ RECORDING_CAMERA = CameraConfig(image_width=320, image_height=240, fx=300.0, fy=
 #: Who performs the demonstrations: "seeing" (`handfold.world.SeeingDemonstrator`, which acts on
 #: camera frames alone) or "oracle" (`handfold.world.ScriptedDemonstrator`, which reads the particles).
 DEMONSTRATORS = ("seeing", "oracle")
-DEFAULT_DEMONSTRATOR = "oracle"
+DEFAULT_DEMONSTRATOR = "seeing"
 #: Simulated substeps between two recorded cloth frames (1/60 s at dt = 1/240 s).
 RECORD_EVERY = 4
 #: The depth stream keeps every third colour frame (5 fps at 15 fps): with lossless storage this

@@ -7,9 +7,10 @@ No torch is needed here. The pieces, one job each:
 - `camera`: pixel <-> table conversions and depth / IR / RGB rendering;
 - `actions`: grasp, carry along an arc, release, settle;
 - `world`: `ClothWorld`, which joins them and measures the paper's metrics;
-- `initial`: smooth, crumpled and the fixed evaluation configurations;
+- `initial`: smooth, crumpled (and re-crumpled) and the fixed evaluation configurations;
 - `demonstrator`: the privileged scripted planner (reads the particles, looks ahead on copies);
-- `seeing`: the seeing demonstrator, which acts on camera frames alone;
+- `seeing`: the seeing demonstrator, which acts on camera frames alone (it performs the shipped
+  recordings and is the evaluation's Human);
 - `metrics`: coverage, best-alignment IoU and the success criterion;
 - `env`: the Gymnasium environment `ClothFoldEnv` (id ``handfold/ClothFold-v0``).
 """
