@@ -669,7 +669,8 @@ This notebook:
    all-zero target, so the network learns that most picks lead nowhere);
 3. plots the training loss and two validation figures on the validation episodes: the squared
    pixel error of the full pick-and-place choice, and how often the place given the demonstrated
-   pick lands within 3 px of the demonstrated place (what picks the best checkpoint);
+   pick lands within 3 px of the demonstrated place (the best checkpoint is the one whose place
+   given the pick has the lowest mean squared error);
 4. shows place heatmaps for a good and a bad pick, the pick map over the whole cloth, and predicted
    vs demonstrated actions on validation observations.
 

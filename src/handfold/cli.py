@@ -193,7 +193,8 @@ def _train(args: argparse.Namespace) -> int:
     except (DatasetError, CheckpointError, ValueError, OSError) as err:
         print(f"handfold train: {err}", file=sys.stderr)
         return 2
-    print(json.dumps({k: summary[k] for k in ("checkpoint", "steps", "final_loss", "best_val_error", "device")}))
+    print(json.dumps({k: summary[k] for k in ("checkpoint", "steps", "final_loss", "best_val_error", "select_on",
+                                              "device")}))
     return 0
 
 

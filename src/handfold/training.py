@@ -226,7 +226,8 @@ def train(data: str | Path | StoredDataset, out: str | Path, config: TrainConfig
 
     With `resume` and an existing `out.last.pt` of the same config, training continues from it.
     `stop_after` ends the run early after that many steps in total (simulates an interruption; the
-    last checkpoint is written). Returns a summary dict (steps, final loss, best validation error).
+    last checkpoint is written). Returns a summary dict (steps, final loss, `best_val_error`: the
+    best value of the `select_on` figure, which chose the kept checkpoint).
     """
     from tqdm import tqdm
 
@@ -302,7 +303,8 @@ def train(data: str | Path | StoredDataset, out: str | Path, config: TrainConfig
                         "step": step, "best_error": best_error})
     finally:
         log.close()
-    summary = {"steps": step, "final_loss": loss_value, "best_val_error": best_error,
+    # best_val_error: the best value of the figure named by select_on (what chose the kept checkpoint)
+    summary = {"steps": step, "final_loss": loss_value, "best_val_error": best_error, "select_on": config.select_on,
                "seconds": time.perf_counter() - started, "device": str(device),
                "checkpoint": str(paths["best"]), "data_sha256": data_hash,
                "train_config": config.to_dict()}

@@ -1,7 +1,7 @@
 """`handfold.evaluation`: the paper's evaluation protocol, closed-loop in the cloth world (notebook 04).
 
     evaluate("picktoplace", "full")        # 3 configurations x 5 runs, 15 steps -> Evaluation
-    evaluate_protocol()                     # every method on both tasks, in one pool of workers
+    evaluate_protocol()                     # every method on every task, in one pool of workers
 
 The pieces, one job each:
 

@@ -66,9 +66,11 @@ HELDOUT_SEED = 40000
 #: Side (pixels) of the RGB snapshots of the workspace an episode keeps with `keep_images`.
 SNAPSHOT_SIZE = 128
 #: Seconds of one full-task episode per method (one core of a 2-core CPU, the shipped width-8
-#: checkpoints), to start the long ones first. human_pick: 104 s an episode, two workers on a 2-core
-#: AMD EPYC; human (the seeing demonstrator): 32 crumpled episodes in 105 s on two workers of the same EPYC (the others were
-#: measured on an Intel Xeon with AMX).
+#: checkpoints), to start the long ones first; only the order matters. human_pick: 104 s an episode
+#: when it planned with the privileged planner (two workers on a 2-core AMD EPYC; with the seeing
+#: demonstrator, 6 episodes of 15 steps took 45 s on two workers in notebook 04); human
+#: (the seeing demonstrator): 32 crumpled episodes in 105 s on two workers of the same EPYC (the
+#: others were measured on an Intel Xeon with AMX).
 _COST = {"human": 6.6, "picktoplace": 10.8, "pickplace": 3.9, "random": 4.8, "human_pick": 100.0, "oracle": 20.5}
 FORMAT = "handfold-evaluation"
 PROTOCOL_FORMAT = "handfold-evaluation-protocol"
@@ -452,8 +454,8 @@ def evaluate_protocol(methods: Sequence[str] = PAPER_METHODS, tasks: Sequence[st
     `methods` default to the paper's (`PAPER_METHODS`); the diagnostic ``human_pick`` is run when named.
 
     `runs`: runs per initial configuration, one number for every task or a task -> runs mapping
-    (the smooth task has a single configuration, so it needs more runs for the same interval).
-    `configurations` restricts the full task's configurations (the smooth task has only 0);
+    (the smooth and held-out tasks have a single configuration, so they need more runs for the same
+    interval). `configurations` restricts the full task's configurations (the others have only 0);
     `checkpoints` maps learned methods to checkpoint files (default: the shipped ones in
     data/checkpoints/). Checkpoints are checked before any episode starts.
     """
