@@ -193,7 +193,7 @@ def place_given_pick_error(model, stored: StoredDataset, batch_size: int = 64) -
             picks = np.rint(val["pick"][part].astype(np.float64))
             obs = torch.from_numpy(val["observation"][part].astype(np.float32))[:, None]
             maps = torch.from_numpy(gaussian_heatmaps(picks, size, sigma))[:, None]
-            logits = model.body(torch.cat([obs, maps], dim=1).to(device))[:, 0].flatten(1)
+            logits = model(obs.to(device), maps.to(device))[:, 0].flatten(1)
             flat = logits.argmax(dim=1).cpu().numpy()
             found = np.stack([flat % size, flat // size], axis=1).astype(np.float64)
             errors.append(np.sum((found - val["place"][part].astype(np.float64)) ** 2, axis=1))

@@ -154,6 +154,12 @@ class PolicyActor:
         return record
 
 
+def _demonstrated(action) -> dict:
+    """A demonstrator's executed action as an episode record."""
+    return {"pick_xy": action.pick.tolist(), "place_xy": action.place.tolist(),
+            "grasp_width": float(action.grasp_width), "phase": action.phase}
+
+
 class HumanActor:
     """The seeing demonstrator (the evaluation's Human), which decides from the world's camera frame
     alone, with the sensor noise the learned policies see; finished (None) once it has folded twice
@@ -164,10 +170,7 @@ class HumanActor:
 
     def act(self, world: ClothWorld) -> dict | None:
         action = self.demonstrator.step(world, noise=True)
-        if action is None:
-            return None
-        return {"pick_xy": action.pick.tolist(), "place_xy": action.place.tolist(),
-                "grasp_width": float(action.grasp_width), "phase": action.phase}
+        return None if action is None else _demonstrated(action)
 
 
 class OracleActor:
@@ -181,10 +184,7 @@ class OracleActor:
         if world is not self.demonstrator.world:
             raise ValueError("an OracleActor acts only on the world it was made for")
         action = self.demonstrator.step()
-        if action is None:
-            return None
-        return {"pick_xy": action.pick.tolist(), "place_xy": action.place.tolist(),
-                "grasp_width": float(action.grasp_width), "phase": action.phase}
+        return None if action is None else _demonstrated(action)
 
 
 class HumanPickActor:
