@@ -125,7 +125,13 @@ SHIPPED = __import__("pathlib").Path(__file__).resolve().parents[1] / "data" / "
 @pytest.mark.skipif(not (SHIPPED / "episode_003").exists(), reason="shipped recordings missing")
 def test_the_shipped_recordings_are_what_todays_code_records():
     """Stale data is caught: replaying the recorder's world and demonstrator for one shipped episode
-    (without rendering the hand) gives its first frame's depth and its first actions, as recorded."""
+    (without rendering the hand) gives its first frame's depth and its first actions, as recorded.
+
+    The simulation's floats differ between CPUs, and the cloth amplifies the difference from action
+    to action: replayed on an Intel Xeon, the AMD-recorded episode_003 matched exactly for two
+    actions, then parted by 3 mm at the third place and by 1 cm by the sixth. So the test checks
+    what a CPU does not move: frame 0 in the recording's 0.25 mm depth units, and the first two
+    actions to 0.5 mm (a changed rule moves a pull by centimetres)."""
     import json
 
     from handfold.synthetic.generate import DEFAULT_DEMONSTRATOR, RECORDING_CAMERA
@@ -142,9 +148,9 @@ def test_the_shipped_recordings_are_what_todays_code_records():
     first = world.render(noise=False)  # the hand enters from outside the view: frame 0 is the cloth alone
     np.testing.assert_array_equal(open_recording(path).depth_units[0], world.camera.depth_to_uint16(first.depth))
     seeing = SeeingDemonstrator.for_world(world, seed=source["seed"], max_actions=source["max_actions"])
-    for recorded in truth["actions"][:3]:
+    for recorded in truth["actions"][:2]:
         action = seeing.step(world)
         assert action.phase == recorded["phase"]
-        np.testing.assert_allclose(action.pick, recorded["pick"]["table"], atol=1e-9)
-        np.testing.assert_allclose(action.place, recorded["place"]["table"], atol=1e-9)
-        assert action.grasp_width == pytest.approx(recorded["grasp_width"], abs=1e-12)
+        np.testing.assert_allclose(action.pick, recorded["pick"]["table"], atol=5e-4)
+        np.testing.assert_allclose(action.place, recorded["place"]["table"], atol=5e-4)
+        assert action.grasp_width == pytest.approx(recorded["grasp_width"], abs=1e-3)

@@ -199,12 +199,15 @@ def test_mirrored_reading_catches_a_pinch_mediapipe_misreads():
     path = RECORDINGS / "episode_008"
     truth = load_ground_truth(path)["actions"][1]  # read by the test only
     end = truth["observation_after"][1]
-    # MediaPipe reads this second pinch as open for a few frames after it closes; the plain reading
-    # alone starts the grasp 4 frames late, the average with the mirrored reading on time
+    # MediaPipe misreads this second pinch, and how depends on the CPU its kernels run on: the plain
+    # reading alone started the grasp 4 frames late on an AMD EPYC and 2 frames early on an Intel
+    # Xeon; the average with the mirrored reading was on time (within 3 frames; 0 on the Xeon) on both
     plain, _ = track_recording(path, TrackerConfig(mirror=False), max_frames=end)
     both, _ = track_recording(path, max_frames=end)
-    assert plain.steps[1].grasp_frame - truth["pinch_close_frame"] > 3
-    assert abs(both.steps[1].grasp_frame - truth["pinch_close_frame"]) <= 3
+    plain_error = abs(plain.steps[1].grasp_frame - truth["pinch_close_frame"])
+    both_error = abs(both.steps[1].grasp_frame - truth["pinch_close_frame"])
+    assert both_error < plain_error
+    assert both_error <= 3
 
 
 def test_a_mirrored_reading_maps_back_to_the_plain_pixels():

@@ -851,15 +851,17 @@ reproduces its Tables I and II:
 
 1. the protocol: tasks, initial configurations, metrics, seeds;
 2. the runs: every method, every configuration, in parallel processes;
-3. Table I (from crumpled, and a second group from held-out crumpled starts) and Table II (from
-   smooth), the paper's numbers beside ours, with a 95% interval on each success rate (15 episodes
-   are few);
-4. the metrics over a successful and a failed episode (the paper's metric plot);
-5. a gallery of initial and best states per method;
-6. the baseline's typical failure, a pick and a place that do not correspond, next to PickToPlace's
+3. Table I from crumpled (the three configurations, and a second group from held-out crumpled
+   starts), the paper's numbers beside ours, with a 95% interval on each success rate (15 episodes
+   are few), and how each method smooths;
+4. Table II from smooth;
+5. the metrics over a successful and a failed episode (the paper's metric plot);
+6. a gallery of initial and best states per method;
+7. the baseline's typical failure, a pick and a place that do not correspond, next to PickToPlace's
    choice on the same observation;
-7. what the comparison shows about conditioning the place on the pick;
-8. where PickToPlace falls short: its place prediction, given the demonstrator's own picks.
+8. where PickToPlace falls short: its place prediction, given the demonstrator's own picks;
+9. what more demonstrations buy (a curve the paper could not afford to measure);
+10. what the comparison shows about conditioning the place on the pick.
 
 Methods: **Human** (the seeing demonstrator, the world's stand-in for the paper's person: it acts on
 the camera's depth and IR frames alone, and it made the demonstrations the networks learned from),
@@ -884,6 +886,7 @@ human_pick_runs = 2         # section 8: full-task runs per configuration with t
 dataset_dir = None          # section 8: None = {output_dir}/dataset (notebook 02), built from `episodes` if missing
 diagnostic_episodes = "../data/episodes/*.json"  # section 8: what the dataset is built from if missing
 diagnostic_actions = None   # section 8: actions per split scored given their demonstrated pick (None: all)
+demonstrations_curve = "../data/evaluations/demonstrations.json"  # section 9: made by benchmarks/demonstrations.py
 """),
     ("code", """
 import time
@@ -1172,7 +1175,45 @@ that the pick's place depends on more of the image than the network takes in. A 
 pick, the place is wrong, and more so on the states the policy's own moves lead to.
 """),
     ("md", """
-## 9. What the comparison shows
+## 9. More demonstrations
+
+Recordings cost nothing here, so we can ask what the paper could not: does PickToPlace get better
+with more demonstrations? `benchmarks/demonstrations.py` records more demonstrations with the same
+seeing demonstrator (crumpled seeds 100 on, used nowhere else), tracks them with MediaPipe, and
+trains one network per count on the first 5, 10, 20 and 40 of them, with one recipe (the shipped
+network at 4,000 steps) and the same five held-out validation demonstrations for every point. Each
+network is then scored as in section 8 (the place given the demonstrated pick) and in closed loop
+on the smooth task and on held-out crumpled starts. That is a training run and two evaluations per
+point, about an hour and a half on two cores, so the course ships the result and plots it here:
+"""),
+    ("code", """
+import json
+
+curve_path = Path(demonstrations_curve)
+curve = json.loads(curve_path.read_text()) if curve_path.exists() else None
+if curve is not None:
+    figures.plot_demonstration_curve(curve); plt.show()
+    for p in curve["points"]:
+        print(f"{p['demonstrations']:3d} demonstrations ({p['train_actions']} actions, kept step {p['best_step']}): "
+              + ", ".join(f"{task} {p[task]['successes']}/{p[task]['episodes']}" for task in ("smooth", "heldout") if task in p)
+              + "; held-out place within 3 px: "
+              + ", ".join(f"{k} {v:.2f}" for k, v in p["place_within_3px"].items()))
+else:
+    print(f"no curve at {curve_path}: make it with `python benchmarks/demonstrations.py --json {curve_path}`")
+"""),
+    ("md", """
+Read it with the training budget in mind: every point trained for the same 4,000 steps, so the
+network with 40 demonstrations sees each of its actions a quarter as often as the one with 10. At
+one budget the count alone moves little. The 10-demonstration network has stopped improving by
+then (notebook 03's curve is flat from step 4,000 on), while the 40-demonstration one, trained three
+times as long, keeps getting better on the held-out demonstrations (docs/design.md, section 6):
+more demonstrations help once the training is long enough to use them. On the right, each fold
+phase has five held-out actions, so its share moves in steps of 0.2; on the left, ten starts a
+point give wide intervals, and networks trained alike on the same data can differ by several
+successes.
+"""),
+    ("md", """
+## 10. What the comparison shows
 
 Read the tables with their intervals: with 15 episodes a success rate of 13/15 has a 95% interval
 of about [0.62, 0.96], and 2/15 about [0.04, 0.38]; two methods differ only where their intervals
@@ -1220,6 +1261,7 @@ summary = protocol_document(results, {
     "human_pick": None if human_pick is None else {k: v for k, v in human_pick.to_dict().items() if k != "records"},
     "human_pick_phases": None if human_pick is None else human_pick_rows(human_pick),
     "place_given_pick": place_summary,
+    "demonstrations_curve": None if curve is None else {"path": str(curve_path), "points": curve["points"]},
     "verdicts": {task: verdict(task) for task in results}})
 write_json_atomic(out / "04_baseline_comparison.json", summary)
 print("wrote", out / "04_baseline_comparison.json")

@@ -11,6 +11,8 @@
   and how surely, each one smooths a crumpled cloth before folding);
 - `plot_place_given_pick`: PickToPlace's place map for demonstrated picks of held-out
   demonstrations, the demonstrated and the predicted place marked (`diagnostics.place_given_pick`).
+- `plot_demonstration_curve`: success and the held-out place against the number of training
+  demonstrations (the curve `benchmarks/demonstrations.py` writes).
 
 `success_and_failure`, `best_episode` and `first_fold_examples` choose what to show.
 """
@@ -243,5 +245,45 @@ def plot_place_given_pick(checkpoint, dataset, rows: Sequence[dict], split: str 
         ax[1, col].plot(*decision.place, "rx", ms=9, mew=2)
     fig.suptitle(f"{split}: the demonstrated pick and place (top), the network's place for that pick (bottom)",
                  fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def plot_demonstration_curve(curve: Mapping):
+    """PickToPlace against the number of training demonstrations (the JSON `benchmarks/demonstrations.py`
+    writes): left, closed-loop success on each task it ran, with 95% Wilson intervals; right, the
+    share of held-out demonstrated actions whose place given the demonstrated pick lies within 3 px,
+    per phase. Every point is trained with the same recipe and scored on the same validation split."""
+    import matplotlib.pyplot as plt
+
+    from .tables import wilson_interval
+
+    points = sorted(curve["points"], key=lambda p: p["demonstrations"])
+    if not points:
+        raise ValueError("the curve has no points to plot")
+    counts = [p["demonstrations"] for p in points]
+    fig, ax = plt.subplots(1, 2, figsize=(9, 3.2))
+    for task, colour in (("smooth", "tab:blue"), ("heldout", "tab:orange"), ("full", "tab:green")):
+        mine = [p[task] for p in points if task in p]
+        if len(mine) != len(points):
+            continue
+        rate = np.array([m["successes"] / m["episodes"] for m in mine])
+        lo, hi = np.array([wilson_interval(m["successes"], m["episodes"]) for m in mine]).T
+        ax[0].errorbar(counts, rate, yerr=[rate - lo, hi - rate], marker="o", capsize=3, color=colour,
+                       label=f"{task} ({mine[0]['episodes']} starts)")
+    ax[0].set_ylim(-0.02, 1.02)
+    ax[0].set_ylabel("success rate")
+    ax[0].legend(fontsize=8)
+    for phase, colour in (("smooth", "tab:blue"), ("fold1", "tab:purple"), ("fold2", "tab:red")):
+        ax[1].plot(counts, [p["place_within_3px"].get(phase, np.nan) for p in points], marker="o",
+                   color=colour, label=phase)
+    ax[1].set_ylim(-0.02, 1.02)
+    ax[1].set_ylabel("held-out place within 3 px")
+    ax[1].legend(fontsize=8)
+    for a in ax:
+        a.set_xscale("log", base=2)
+        a.set_xticks(counts, [str(c) for c in counts])
+        a.set_xlabel("training demonstrations")
+    fig.suptitle("PickToPlace against the number of demonstrations", fontsize=10)
     fig.tight_layout()
     return fig

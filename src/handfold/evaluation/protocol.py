@@ -60,8 +60,8 @@ DEFAULT_STEPS = 15
 #: Run r of the smooth task starts from `smooth(world, SMOOTH_SEED + r)`.
 SMOOTH_SEED = 2000
 #: Run r of the held-out task starts from `crumpled(world, HELDOUT_SEED + r)`: the recordings use
-#: seeds 0-14, the evaluation configurations 1001-1003, the demonstrator's tuning 5000-5031 and its
-#: benchmark 20000-20049.
+#: seeds 0-14, the demonstrations curve's extra recordings 100-129 (benchmarks/demonstrations.py), the
+#: evaluation configurations 1001-1003, the demonstrator's tuning 5000-5031 and its benchmark 20000-20049.
 HELDOUT_SEED = 40000
 #: Side (pixels) of the RGB snapshots of the workspace an episode keeps with `keep_images`.
 SNAPSHOT_SIZE = 128
