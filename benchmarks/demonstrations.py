@@ -41,10 +41,19 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+from handfold.dataset import DatasetConfig, assign_splits
+
 ROOT = Path(__file__).resolve().parents[1]
-#: The shipped training and validation episodes (names), as `handfold build-dataset` splits them.
-SHIPPED_TRAIN = tuple(f"episode_{k:03d}" for k in range(10))
-SHIPPED_VALIDATION = tuple(f"episode_{k:03d}" for k in range(10, 15))
+
+
+def _shipped_split(episodes: Path = ROOT / "data" / "episodes") -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The shipped training and validation episodes (names), split by the dataset's own rule."""
+    split = assign_splits([p.stem for p in episodes.glob("*.json")], DatasetConfig().validation)
+    return (tuple(n for n, s in sorted(split.items()) if s == "train"),
+            tuple(n for n, s in sorted(split.items()) if s == "validation"))
+
+
+SHIPPED_TRAIN, SHIPPED_VALIDATION = _shipped_split()
 
 
 def _shown(path: Path) -> str:

@@ -263,7 +263,7 @@ def plot_demonstration_curve(curve: Mapping):
         raise ValueError("the curve has no points to plot")
     counts = [p["demonstrations"] for p in points]
     fig, ax = plt.subplots(1, 2, figsize=(9, 3.2))
-    for task, colour in (("smooth", "tab:blue"), ("heldout", "tab:orange"), ("full", "tab:green")):
+    for task, colour in (("smooth", "tab:blue"), ("heldout", "tab:orange")):
         mine = [p[task] for p in points if task in p]
         if len(mine) != len(points):
             continue
