@@ -41,7 +41,7 @@ def test_reset_is_seeded():
 
 @pytest.mark.parametrize(
     "action, message",
-    [([np.nan, 1, 2, 3], "finite"), ([1, 2, 3], "4 finite"), ([-5, 10, 10, 10], "outside"), ([10, 10, 10, 900], "outside")],
+    [([np.nan, 1, 2, 3], "finite"), ([1, 2, 3], "4 finite"), ([-5, 10, 10, 10], "off the table"), ([10, 10, 10, 900], "off the table"), ([200, 200, 140, 200], "off the table")],
 )
 def test_bad_actions_are_refused_clearly(env, action, message):
     env.reset(seed=0)
@@ -80,3 +80,29 @@ def test_evaluation_configurations_repeat_approximately(world_factory):
     assert 0 < close < far
     with pytest.raises(ValueError, match="0, 1 or 2"):
         evaluation_configuration(world, 3, 0)
+
+
+def test_gymnasiums_own_checker_passes():
+    from gymnasium.utils.env_checker import check_env
+
+    env = ClothFoldEnv(initial_state="smooth", max_steps=3)
+    with pytest.warns(UserWarning, match="symmetric and normalized"):  # a pixel Box is what the paper acts in
+        check_env(env, skip_render_check=True)
+
+
+@pytest.mark.slow
+def test_sampled_actions_are_all_legal_for_500_steps():
+    """What a random agent or an RL library does: sample the space and step, resetting as told."""
+    env = ClothFoldEnv(initial_state="crumpled", max_steps=25)
+    env.action_space.seed(0)
+    obs, _ = env.reset(seed=0)
+    low, high = env.action_space.low, env.action_space.high
+    corners = np.array([[low[0], low[1], high[0], high[1]], [high[0], high[1], low[0], low[1]]])
+    for k in range(500):
+        action = corners[k] if k < len(corners) else env.action_space.sample()  # the bounds themselves too
+        obs, reward, terminated, truncated, info = env.step(action)
+        assert env.observation_space.contains(obs), k
+        assert np.isfinite(reward) and np.all(np.isfinite(obs["depth"])), k
+        if terminated or truncated:
+            obs, _ = env.reset()
+    env.close()

@@ -722,7 +722,7 @@ from handfold.dataset import AugmentConfig, DatasetConfig, build_dataset, gaussi
 from handfold.io import write_json_atomic
 from handfold.models import ModelConfig, PickToPlace, count_parameters, load_checkpoint
 from handfold.policy import Policy
-from handfold.training import TrainConfig, run_paths, train
+from handfold.training import TrainConfig, read_training_log, run_paths, train
 
 out = Path(output_dir)
 out.mkdir(parents=True, exist_ok=True)
@@ -759,7 +759,7 @@ config = TrainConfig(model=model_config, steps=steps, lr=lr, validate_every=vali
 checkpoint = out / "03_picktoplace.pt"
 summary = train(data, checkpoint, config, resume=False)
 print({k: summary[k] for k in ("steps", "final_loss", "best_val_error", "seconds", "device")})
-log = [json.loads(line) for line in run_paths(checkpoint)["log"].read_text().splitlines()]
+log = read_training_log(run_paths(checkpoint)["log"])
 losses = [(r["step"], r["loss"]) for r in log if "loss" in r]
 vals = [r for r in log if "val_error" in r]
 fig, ax = plt.subplots(1, 3, figsize=(14, 3))
@@ -881,9 +881,8 @@ steps = 15                  # actions per episode (the paper: 15)
 workers = 2                 # episodes run in parallel processes
 seed = 0
 checkpoints = {"picktoplace": "../data/checkpoints/picktoplace.pt", "pickplace": "../data/checkpoints/pickplace.pt"}
-human_pick_runs = 2         # section 8: full-task runs per configuration with the demonstrator's picks (0: skip;
-                            # 5 for all 15 episodes: ~14 min more on 2 cores, past the course's half hour)
-dataset_dir = None          # section 8: None = {output_dir}/dataset (notebook 02), built from `episodes` if missing
+human_pick_runs = 2         # section 8: full-task runs per configuration with the demonstrator's picks (0: skip)
+dataset_dir = None          # section 8: if None, notebook 02's dataset in output_dir, built from `diagnostic_episodes` if missing
 diagnostic_episodes = "../data/episodes/*.json"  # section 8: what the dataset is built from if missing
 diagnostic_actions = None   # section 8: actions per split scored given their demonstrated pick (None: all)
 demonstrations_curve = "../data/evaluations/demonstrations.json"  # section 9: made by benchmarks/demonstrations.py

@@ -25,15 +25,60 @@ from __future__ import annotations
 import argparse
 import functools
 import json
+import os
 import sys
+import tempfile
 import time
 from pathlib import Path
+from typing import Callable
+
+from .checks import distinct_outputs, option, output_file
+
+#: What a recording folder holds (handfold.recording); `track --out` may write none of them.
+RECORDING_FILES = ("rgb.mp4", "depth.npz", "depth", "ir.mp4", "camera.json", "recording.json", "timestamps.csv",
+                   "ground_truth.json")
 
 #: The demonstrators `demonstrate` and `synthesize` can run, and the default (the one that made the
 #: shipped recordings); as handfold.synthetic's DEMONSTRATORS and DEFAULT_DEMONSTRATOR, kept here so
 #: that parsing the command line imports no simulator.
 DEMONSTRATOR_CHOICES = ("seeing", "oracle")
 DEFAULT_DEMONSTRATOR = "seeing"
+
+
+def _refuse(command: str, err: Exception | str) -> int:
+    print(f"handfold {command}: {err}", file=sys.stderr)
+    return 2
+
+
+def _unwritable(path: str | None, what: str) -> OSError | None:
+    """Why the output `path` (if given) cannot be written, checked before any work starts; None if
+    it can (its folder is made when missing)."""
+    try:
+        if path is not None:
+            output_file(path, what)
+    except OSError as err:
+        return err
+    return None
+
+
+def _save_or_keep(command: str, path: str | Path, save: Callable[[Path], object], result: dict) -> int:
+    """Save a finished command's result with `save`; if that fails, keep `result` (JSON) in a rescue
+    file in the temporary folder and say where, so the work is not lost. 0 when saved, 1 otherwise."""
+    from .io import write_json_atomic
+
+    try:
+        save(Path(path))
+        return 0
+    except OSError as err:
+        problem = f"could not write {path} ({err})"
+    try:
+        rescue = write_json_atomic(Path(tempfile.gettempdir()) / f"handfold-{command}-{os.getpid()}.json", result)
+    except OSError:
+        print(f"handfold {command}: {problem}; the result follows on stdout", file=sys.stderr)
+        print(json.dumps(result))
+        return 1
+    print(f"handfold {command}: {problem}; the result is kept in {rescue}", file=sys.stderr)
+    return 1
 
 
 def _course(args: argparse.Namespace) -> int:
@@ -52,9 +97,32 @@ def _course(args: argparse.Namespace) -> int:
         # after cell_timeout seconds instead of hanging the whole run
         papermill.execute_notebook(str(nb), str(out / nb.name), kernel_name="python3",
                                    parameters={"output_dir": str(out.resolve())}, cwd=str(nb.parent),
-                                   progress_bar=False, execution_timeout=args.cell_timeout or None)
+                                   progress_bar=_cell_progress(nb.name), execution_timeout=args.cell_timeout or None)
         print(f"[course] {nb.name} done in {time.time() - start:.0f} s -> {out / nb.name}", flush=True)
     return 0
+
+
+class _Lines:
+    """A file for tqdm that turns its carriage-return updates into whole lines (for a log file)."""
+
+    def __init__(self, stream) -> None:
+        self.stream = stream
+
+    def write(self, text: str) -> None:
+        text = text.replace("\r", "").strip()
+        if text:
+            self.stream.write(f"[course] {text}\n")
+
+    def flush(self) -> None:
+        self.stream.flush()
+
+
+def _cell_progress(name: str) -> dict:
+    """papermill's progress bar over a notebook's cells: which cell, how long so far. On a terminal
+    it updates in place; into a log, one line a minute at most (tqdm's default is ten a second)."""
+    piped = not sys.stdout.isatty()
+    return {"desc": f"{name}", "file": _Lines(sys.stdout) if piped else sys.stdout, "mininterval": 60.0 if piped else 1.0,
+            "bar_format": "{desc}: cell {n_fmt}/{total_fmt}, {elapsed} so far", "leave": not piped}
 
 
 def _demonstrate(args: argparse.Namespace) -> int:
@@ -62,6 +130,8 @@ def _demonstrate(args: argparse.Namespace) -> int:
 
     from .world import ClothWorld, ScriptedDemonstrator, SeeingDemonstrator, crumpled, episode_success
 
+    if (problem := _unwritable(args.json, "--json")) is not None:
+        return _refuse("demonstrate", problem)
     world = ClothWorld(seed=args.seed)
     world.set_state(crumpled(world, args.seed))
     if args.demonstrator == "seeing":
@@ -87,12 +157,13 @@ def _demonstrate(args: argparse.Namespace) -> int:
         "steps": [h.to_dict() for h in history],
         "episode_actions": actions,
     }
+    rc = 0
     if args.json:
         from .io import write_json_atomic
 
-        write_json_atomic(args.json, summary, indent=2)
+        rc = _save_or_keep("demonstrate", args.json, lambda path: write_json_atomic(path, summary, indent=2), summary)
     print(json.dumps({k: summary[k] for k in ("seed", "demonstrator", "actions", "isc", "iou", "success")}))
-    return 0
+    return rc
 
 
 def _synthesize(args: argparse.Namespace) -> int:
@@ -127,23 +198,43 @@ def _track(args: argparse.Namespace) -> int:
     if not path.exists():
         print(f"handfold track: {path} does not exist", file=sys.stderr)
         return 2
+    out = Path(args.out) if args.out else (path / "episode.json" if path.is_dir() else path.with_suffix(".episode.json"))
+    inputs = [path / name for name in RECORDING_FILES] if path.is_dir() else [path]
+    try:
+        distinct_outputs({"episode": out}, inputs)
+        _check_episode_replaceable(out)
+        output_file(out, "the episode")
+    except (ValueError, OSError) as err:
+        return _refuse("track", err)
     overrides = {"grasp_threshold": args.grasp, "release_threshold": args.release, "mode": args.mode,
                  "mirror": False if args.no_mirror else None}
-    config = replace(TrackerConfig(), **{k: v for k, v in overrides.items() if v is not None})
-    out = Path(args.out) if args.out else (path / "episode.json" if path.is_dir() else path.with_suffix(".episode.json"))
     try:
+        config = replace(TrackerConfig(), **{k: v for k, v in overrides.items() if v is not None})
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", TrackingWarning)  # they are in the episode and printed below
-            episode, _ = track_recording(path, config, progress=True, max_frames=args.max_frames)
+            episode, _ = track_recording(path, config, progress=True, max_frames=args.max_frames,
+                                         allow_truncated=args.allow_truncated)
     except (RecordingError, TrackingError, ValueError) as err:
-        print(f"handfold track: {err}", file=sys.stderr)
-        return 2
-    episode.save(out)
+        return _refuse("track", err)
+    rc = _save_or_keep("track", out, episode.save, episode.to_dict())
     for note in episode.warnings:
         print(f"warning: {note}", file=sys.stderr)
     print(json.dumps({"episode": str(out), "steps": len(episode.steps),
                       "complete_steps": len(episode.complete_steps()), "warnings": len(episode.warnings)}))
-    return 0
+    return rc
+
+
+def _check_episode_replaceable(out: Path) -> None:
+    """Refuse to overwrite an existing file that is not a handfold episode (someone's notes.json)."""
+    if not out.is_file():
+        return
+    try:
+        data = json.loads(out.read_text())
+    except (OSError, ValueError):
+        data = None
+    if not isinstance(data, dict) or data.get("format") != "handfold-episode":
+        raise FileExistsError(f"{out} exists and is not a handfold episode; refusing to overwrite it "
+                              "(delete it or choose another --out)")
 
 
 def _build_dataset(args: argparse.Namespace) -> int:
@@ -177,12 +268,15 @@ def _build_dataset(args: argparse.Namespace) -> int:
 def _train(args: argparse.Namespace) -> int:
     from .dataset import DatasetError
     from .models import CheckpointError, ModelConfig
-    from .training import TrainConfig, train
+    from .training import TrainConfig, check_run_paths, pick_device, run_paths, train
 
     if not Path(args.data).is_dir():
         print(f"handfold train: dataset folder {args.data} does not exist (make it with build-dataset)", file=sys.stderr)
         return 2
     try:
+        check_run_paths(run_paths(args.out), args.data)
+        output_file(args.out, "the checkpoint")
+        pick_device(args.device)
         model = ModelConfig(architecture=args.model, width=args.width, depth=args.depth, skips=args.skips)
         options = {} if args.negatives is None else {"negative_ratio": args.negatives}
         config = TrainConfig.for_model(model, steps=args.steps, lr=args.lr, batch_size=args.batch_size,
@@ -202,18 +296,19 @@ def _evaluate(args: argparse.Namespace) -> int:
     from .evaluation import evaluate, save_evaluation
     from .models import CheckpointError
 
+    if (problem := _unwritable(args.json, "--json")) is not None:
+        return _refuse("evaluate", problem)
     try:
         evaluation = evaluate(args.method, args.task, runs=args.runs, configurations=args.configurations,
                               steps=args.steps, seed=args.seed, checkpoint=args.checkpoint, workers=args.workers)
     except (CheckpointError, ValueError, OSError) as err:
         print(f"handfold evaluate: {err}", file=sys.stderr)
         return 2
-    if args.json:
-        save_evaluation(args.json, evaluation)
     summary = evaluation.to_dict()
+    rc = _save_or_keep("evaluate", args.json, lambda path: save_evaluation(path, evaluation), summary) if args.json else 0
     print(json.dumps({k: summary[k] for k in ("task", "method", "episodes", "successes", "success_rate",
                                                "success_interval_95", "iou_mean", "isc_mean")}))
-    return 0
+    return rc
 
 
 def _simulated_calibration(world, arm, noise_px: float, seed: int, grid: int = 5):
@@ -227,13 +322,17 @@ def _calibrate(args: argparse.Namespace) -> int:
     from .robot import CalibrationError, SimulatedArm
     from .world import ClothWorld
 
+    if (problem := _unwritable(args.out, "--out")) is not None:
+        return _refuse("calibrate", problem)
     world = ClothWorld(seed=args.seed)
     try:
         calibration = _simulated_calibration(world, SimulatedArm(world), args.noise, args.seed, args.grid)
     except (CalibrationError, ValueError) as err:
         print(f"handfold calibrate: {err}", file=sys.stderr)
         return 2
-    calibration.save(args.out)
+    rc = _save_or_keep("calibrate", args.out, calibration.save, calibration.to_dict())
+    if rc:
+        return rc
     print(json.dumps({"out": str(args.out), "points": len(calibration.pixels), "table_z": calibration.table_z,
                       "rms_mm": round(calibration.rms_mm, 3), "max_mm": round(calibration.max_mm, 3)}))
     return 0
@@ -278,6 +377,12 @@ def _ablate(args: argparse.Namespace) -> int:
     return run_from_arguments(args)
 
 
+#: argparse types of the options every command shares: a seed (>= 0, what NumPy's generators take)
+#: and a count of things (>= 1)
+_SEED = option(int, minimum=0)
+_COUNT = option(int, minimum=1)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="handfold", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -285,24 +390,24 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("course", help="run the course notebooks headless, in order")
     p.add_argument("--notebooks", default="notebooks", help="folder holding the numbered notebooks")
     p.add_argument("--out", default="outputs", help="folder for the executed notebooks and their files")
-    p.add_argument("--cell-timeout", type=float, default=3600.0,
+    p.add_argument("--cell-timeout", type=option(float, minimum=0), default=3600.0,
                    help="seconds a notebook cell may run before the course stops with an error (0: no limit)")
     p.set_defaults(func=_course)
     p = sub.add_parser("demonstrate", help="run a demonstrator from a crumpled cloth")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--max-actions", type=int, default=15)
+    p.add_argument("--seed", type=_SEED, default=0)
+    p.add_argument("--max-actions", type=_COUNT, default=15)
     p.add_argument("--demonstrator", choices=DEMONSTRATOR_CHOICES, default=DEFAULT_DEMONSTRATOR,
                    help="seeing (default; made the shipped recordings): acts on camera frames alone; "
                         "oracle: the privileged planner that reads the particles and looks ahead")
     p.add_argument("--json", help="write the episode (metrics per step, actions) to this file")
     p.set_defaults(func=_demonstrate)
     p = sub.add_parser("synthesize", help="record synthetic rendered-hand demonstration videos")
-    p.add_argument("--episodes", type=int, default=15)
-    p.add_argument("--seed", type=int, default=0, help="seed of the first episode; the next ones count up")
+    p.add_argument("--episodes", type=_COUNT, default=15)
+    p.add_argument("--seed", type=_SEED, default=0, help="seed of the first episode; the next ones count up")
     p.add_argument("--out", default="data/recordings")
-    p.add_argument("--validation", type=int, help="episodes kept for validation (default: a third)")
-    p.add_argument("--max-actions", type=int, default=15)
-    p.add_argument("--workers", type=int, default=1, help="episodes recorded in parallel processes")
+    p.add_argument("--validation", type=option(int, minimum=0), help="episodes kept for validation (default: a third)")
+    p.add_argument("--max-actions", type=_COUNT, default=15)
+    p.add_argument("--workers", type=_COUNT, default=1, help="episodes recorded in parallel processes")
     p.add_argument("--overwrite", action="store_true", help="re-record episodes that already exist")
     p.add_argument("--demonstrator", choices=DEMONSTRATOR_CHOICES, default=DEFAULT_DEMONSTRATOR,
                    help="seeing (default; made the shipped recordings): acts on camera frames alone; "
@@ -311,41 +416,44 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("track", help="track the hand in a recording and extract its pick-and-place actions")
     p.add_argument("recording", help="a recording folder or a plain video file")
     p.add_argument("--out", help="episode JSON to write (default: RECORDING/episode.json)")
-    p.add_argument("--grasp", type=float, help="grasp threshold (default: the measured one)")
-    p.add_argument("--release", type=float, help="release threshold")
+    p.add_argument("--grasp", type=option(float, above=0), help="grasp threshold (default: the measured one)")
+    p.add_argument("--release", type=option(float, above=0), help="release threshold")
     p.add_argument("--mode", choices=["normalized", "pixels"], help="normalised (default) or the paper's pixels")
-    p.add_argument("--max-frames", type=int, help="track only the first N frames")
+    p.add_argument("--max-frames", type=_COUNT, help="track only the first N frames")
     p.add_argument("--no-mirror", action="store_true",
                    help="read each frame once, not also mirrored (about 25%% faster, less accurate)")
+    p.add_argument("--allow-truncated", action="store_true",
+                   help="track a plain video that decodes to far fewer frames than its container declares "
+                        "(cut short), instead of refusing it")
     p.set_defaults(func=_track)
     p = sub.add_parser("build-dataset", help="turn tracked episodes into the 64x64 training dataset")
     p.add_argument("episodes", nargs="+", help="episode JSON files made by `handfold track`")
     p.add_argument("--out", required=True, help="dataset folder to write (manifest.json, train.npz, validation.npz)")
-    p.add_argument("--validation", type=int, help="episodes (the last by name) kept for validation (default 5)")
-    p.add_argument("--augment", type=int, help="samples per action, the original included (default 20)")
-    p.add_argument("--max-snap", type=float, help="drop actions snapped further than this (64x64 px, default 8)")
-    p.add_argument("--min-move", type=float,
+    p.add_argument("--validation", type=option(int, minimum=0), help="episodes (the last by name) kept for validation (default 5)")
+    p.add_argument("--augment", type=_COUNT, help="samples per action, the original included (default 20)")
+    p.add_argument("--max-snap", type=option(float, minimum=0), help="drop actions snapped further than this (64x64 px, default 8)")
+    p.add_argument("--min-move", type=option(float, minimum=0),
                    help="drop actions that move the cloth less than this (64x64 px, default 3; 0 keeps all)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=_SEED, default=0)
     p.add_argument("--overwrite", action="store_true", help="replace an existing dataset folder")
     p.set_defaults(func=_build_dataset)
     p = sub.add_parser("train", help="train the PickToPlace network (or the Pick+Place baseline) on a built dataset")
     p.add_argument("--model", default="picktoplace", choices=["picktoplace", "pickplace"],
                    help="picktoplace (the paper's network) or pickplace (the baseline)")
     p.add_argument("--data", required=True, help="dataset folder made by `handfold build-dataset`")
-    p.add_argument("--steps", type=int, default=2000)
+    p.add_argument("--steps", type=_COUNT, default=2000)
     p.add_argument("--out", required=True, help="best checkpoint to write (CKPT.last.pt, .log.jsonl, .json beside)")
-    p.add_argument("--width", type=int, default=16, help="channels of the first U-Net level")
-    p.add_argument("--depth", type=int, default=3, help="U-Net levels (halvings of the resolution)")
+    p.add_argument("--width", type=_COUNT, default=16, help="channels of the first U-Net level")
+    p.add_argument("--depth", type=option(int, minimum=0, maximum=6), default=3, help="U-Net levels (halvings of the resolution)")
     p.add_argument("--skips", action="store_true", help="keep the U-Net skip connections (the paper removed them)")
-    p.add_argument("--lr", type=float, default=1e-4)
-    p.add_argument("--batch-size", type=int, default=16)
-    p.add_argument("--validate-every", type=int, default=500)
-    p.add_argument("--validation-samples", type=int, default=32, help="validation observations scored (0 = all)")
-    p.add_argument("--negatives", type=float,
+    p.add_argument("--lr", type=option(float, above=0), default=1e-4)
+    p.add_argument("--batch-size", type=_COUNT, default=16)
+    p.add_argument("--validate-every", type=_COUNT, default=500)
+    p.add_argument("--validation-samples", type=option(int, minimum=0), default=32, help="validation observations scored (0 = all)")
+    p.add_argument("--negatives", type=option(float, minimum=0, maximum=1),
                    help="share of negative picks per batch (default 0.5 for picktoplace; 0 = the no-negatives "
                         "ablation; pickplace takes none)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=_SEED, default=0)
     p.add_argument("--precision", default="float32", choices=["float32", "bfloat16"],
                    help="bfloat16: forward pass under bfloat16 autocast, ~1.5x faster on CPUs with AMX")
     p.add_argument("--select-on", default="val_error", choices=["val_error", "val_place_given_pick"],
@@ -359,49 +467,54 @@ def build_parser() -> argparse.ArgumentParser:
                         "planner), or the diagnostic human_pick (the demonstrator's pick, PickToPlace's place)")
     p.add_argument("--task", default="full", help="full (from the crumpled configurations), smooth, or heldout "
                                                   "(each run from its own crumpled seed no demonstration uses)")
-    p.add_argument("--runs", type=int, default=5, help="runs per initial configuration")
-    p.add_argument("--configurations", type=int, nargs="+", help="full task: which of 0 1 2 (default all)")
-    p.add_argument("--steps", type=int, default=15, help="actions per episode")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--runs", type=_COUNT, default=5, help="runs per initial configuration")
+    p.add_argument("--configurations", type=int, nargs="+", choices=[0, 1, 2],
+                   help="full task: which of 0 1 2 (default all)")
+    p.add_argument("--steps", type=_COUNT, default=15, help="actions per episode")
+    p.add_argument("--seed", type=_SEED, default=0)
     p.add_argument("--checkpoint", help="learned methods: checkpoint file (default data/checkpoints/ARCHITECTURE.pt: "
                    "picktoplace.pt for picktoplace and human_pick, pickplace.pt for pickplace)")
-    p.add_argument("--workers", type=int, help="episodes run in parallel processes (default: one per core)")
+    p.add_argument("--workers", type=_COUNT, help="episodes run in parallel processes (default: one per core)")
     p.add_argument("--json", help="write the evaluation (summary and every episode's record) to this file")
     p.set_defaults(func=_evaluate)
     p = sub.add_parser("ablate", help="build, train and evaluate ablations of the shipped PickToPlace")
     p.add_argument("variants", nargs="+", help="no_negatives, no_augmentation, ground_truth_actions, "
                                                "demonstrations_5 / _10 / _15, or shipped (the reference)")
     p.add_argument("--out", default="outputs/ablations", help="one folder per variant is made here")
-    p.add_argument("--steps", type=int, help="training steps (default: the shipped checkpoint's)")
-    p.add_argument("--runs", type=int, default=5, help="evaluation runs per initial configuration")
+    p.add_argument("--steps", type=_COUNT, help="training steps (default: the shipped checkpoint's)")
+    p.add_argument("--runs", type=_COUNT, default=5, help="evaluation runs per initial configuration")
     p.add_argument("--tasks", nargs="+", default=["full", "smooth"], help="evaluation tasks")
     p.add_argument("--base-checkpoint", default="data/checkpoints/picktoplace.pt",
                    help="the checkpoint whose training recipe the variants change")
     p.add_argument("--episodes", default="data/episodes", help="folder of tracked episode JSON files")
     p.add_argument("--recordings", default="data/recordings", help="folder of recordings (for ground truth)")
-    p.add_argument("--workers", type=int, help="evaluation episodes run in parallel (default: one per core)")
+    p.add_argument("--workers", type=_COUNT, help="evaluation episodes run in parallel (default: one per core)")
     p.set_defaults(func=_ablate)
     p = sub.add_parser("calibrate", help="fit the camera pixel -> robot XY map from simulated clicks")
     p.add_argument("--out", required=True, help="calibration JSON to write")
-    p.add_argument("--grid", type=int, default=5, help="touch points per side of the table (grid x grid)")
-    p.add_argument("--noise", type=float, default=1.0, help="click noise, camera pixels (standard deviation)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--grid", type=option(int, minimum=2), default=5, help="touch points per side of the table (grid x grid)")
+    p.add_argument("--noise", type=option(float, minimum=0), default=1.0, help="click noise, camera pixels (standard deviation)")
+    p.add_argument("--seed", type=_SEED, default=0)
     p.set_defaults(func=_calibrate)
     p = sub.add_parser("plan", help="plan (and run on the simulated arm) one pick-and-place given as camera pixels")
-    p.add_argument("--pick", type=float, nargs=2, required=True, metavar=("U", "V"), help="pick pixel")
-    p.add_argument("--place", type=float, nargs=2, required=True, metavar=("U", "V"), help="place pixel")
+    p.add_argument("--pick", type=option(float), nargs=2, required=True, metavar=("U", "V"), help="pick pixel")
+    p.add_argument("--place", type=option(float), nargs=2, required=True, metavar=("U", "V"), help="place pixel")
     p.add_argument("--width", choices=["auto", "narrow", "wide"], default="auto",
                    help="grasp width: the paper's heuristic (auto), 7 mm or 3 cm")
     p.add_argument("--calibration", help="calibration JSON (default: fitted from simulated clicks)")
-    p.add_argument("--seed", type=int, default=0, help="the crumpled cloth of the simulated world")
+    p.add_argument("--seed", type=_SEED, default=0, help="the crumpled cloth of the simulated world")
     p.add_argument("--dry-run", action="store_true", help="check and print the plan; move nothing")
     p.set_defaults(func=_plan)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
+    from .quiet import library_noise_filtered, sparse_progress_when_piped
+
     args = build_parser().parse_args(argv)
-    return args.func(args)
+    sparse_progress_when_piped()  # before any stage imports tqdm
+    with library_noise_filtered():
+        return args.func(args)
 
 
 if __name__ == "__main__":

@@ -96,34 +96,38 @@ class CameraInfo:
         return d
 
     @staticmethod
-    def from_dict(data: dict) -> "CameraInfo":
+    def from_dict(data: dict, where: str = "camera.json") -> "CameraInfo":
+        """Read and check camera.json's fields: each of the right type, finite and in range, or a
+        RecordingError naming the file (`where`) and the field."""
+        from .checks import FieldError, field, json_object, number_list
+
         required = ("width", "height", "fx", "fy", "cx", "cy", "depth_scale", "distance")
-        missing = [k for k in required if k not in data]
-        if missing:
-            raise RecordingError(f"camera.json lacks {missing}; it needs {list(required)}")
-        known = set(CameraInfo.__dataclass_fields__)
-        unknown = set(data) - known
-        if unknown:
-            raise RecordingError(f"camera.json has unknown keys {sorted(unknown)}")
-        values = dict(data)
-        for k in ("width", "height", "ir_threshold"):
-            if k in values:
-                values[k] = int(values[k])
-        for k in ("fx", "fy", "cx", "cy", "depth_scale", "distance", "x", "y", "yaw", "table_size"):
-            if k in values:
-                v = float(values[k])
-                if not math.isfinite(v):
-                    raise RecordingError(f"camera.json: {k} must be finite, got {data[k]!r}")
-                values[k] = v
-        if values["width"] <= 0 or values["height"] <= 0 or values["fx"] <= 0 or values["fy"] <= 0:
-            raise RecordingError("camera.json: width, height, fx and fy must be positive")
-        if values["depth_scale"] <= 0:
-            raise RecordingError("camera.json: depth_scale must be positive (metres per depth unit)")
-        if values.get("workspace_crop") is not None:
-            crop = tuple(int(v) for v in values["workspace_crop"])
-            if len(crop) != 3 or crop[2] <= 0:
-                raise RecordingError(f"camera.json: workspace_crop must be [u0, v0, size], got {data['workspace_crop']}")
-            values["workspace_crop"] = crop
+        try:
+            data = json_object(data, where)
+            missing = [k for k in required if k not in data]
+            if missing:
+                raise RecordingError(f"{where} lacks {missing}; it needs {list(required)}")
+            unknown = set(data) - set(CameraInfo.__dataclass_fields__)
+            if unknown:
+                raise RecordingError(f"{where} has unknown keys {sorted(unknown)}")
+            values: dict = {k: field(data, k, where, integer=True, minimum=1) for k in ("width", "height")}
+            values.update({k: field(data, k, where, above=0.0) for k in ("fx", "fy", "depth_scale", "distance")})
+            values.update({k: field(data, k, where) for k in ("cx", "cy", "x", "y", "yaw") if k in data})
+            if "table_size" in data:
+                values["table_size"] = field(data, "table_size", where, above=0.0)
+            if "ir_threshold" in data:
+                values["ir_threshold"] = field(data, "ir_threshold", where, integer=True, minimum=0, maximum=255)
+            if data.get("workspace_crop") is not None:
+                crop = number_list(data["workspace_crop"], f"{where}: workspace_crop", length=3, integer=True)
+                if crop[2] <= 0 or crop[0] < 0 or crop[1] < 0:
+                    raise RecordingError(f"{where}: workspace_crop must be [u0, v0, size] with u0, v0 >= 0 and "
+                                         f"size > 0, got {data['workspace_crop']}")
+                if crop[0] + crop[2] > values["width"] or crop[1] + crop[2] > values["height"]:
+                    raise RecordingError(f"{where}: workspace_crop {crop} reaches past the "
+                                         f"{values['width']}x{values['height']} image")
+                values["workspace_crop"] = tuple(crop)
+        except FieldError as err:
+            raise RecordingError(str(err)) from None
         return CameraInfo(**values)
 
     def crop(self) -> tuple[int, int, int]:
@@ -146,12 +150,28 @@ def _read_json(path: Path) -> dict:
 
 
 def read_metadata(folder: str | Path) -> tuple[CameraInfo, dict]:
-    """A recording folder's camera.json (required) and recording.json ({} when there is none)."""
+    """A recording folder's camera.json (required) and recording.json ({} when there is none), checked."""
     folder = Path(folder)
     cam, meta = folder / "camera.json", folder / "recording.json"
     if not cam.exists():
         raise RecordingError(f"{folder} has no camera.json (intrinsics and depth scale are needed)")
-    return CameraInfo.from_dict(_read_json(cam)), _read_json(meta) if meta.exists() else {}
+    camera = CameraInfo.from_dict(_read_json(cam), where=str(cam))
+    return camera, check_recording_info(_read_json(meta), str(meta)) if meta.exists() else {}
+
+
+def check_recording_info(info, where: str = "recording.json") -> dict:
+    """recording.json's fields that the readers use: `frames` (an integer >= 1) and `fps` (> 0)."""
+    from .checks import FieldError, field, json_object
+
+    try:
+        json_object(info, where)
+        if "frames" in info:
+            field(info, "frames", where, integer=True, minimum=1)
+        if "fps" in info:
+            field(info, "fps", where, above=0.0)
+    except FieldError as err:
+        raise RecordingError(str(err)) from None
+    return info
 
 
 # ---------------------------------------------------------------------- writer
@@ -342,8 +362,12 @@ class VideoStream:
     frame count the container states (for progress bars), 0 when it states none.
     """
 
-    def __init__(self, path: str | Path, ahead: int = 16, expected_frames: int | None = None) -> None:
+    def __init__(self, path: str | Path, ahead: int = 16, expected_frames: int | None = None,
+                 allow_short: bool = False) -> None:
         self.path = Path(path)
+        #: what the stream noticed about the file (a few frames fewer than declared), for the caller to report
+        self.notes: list[str] = []
+        self.allow_short = allow_short
         cap = _open_capture(self.path)
         count = cap.get(cv2.CAP_PROP_FRAME_COUNT)
         #: (width, height) the container states
@@ -408,20 +432,41 @@ class VideoStream:
             if self.expected_frames is not None and count != self.expected_frames:
                 raise RecordingError(f"{self.path} has {count} frames where recording.json says "
                                      f"{self.expected_frames}: the streams disagree (truncated video?)")
+            if self.expected_frames is None and count < self._len:
+                self._short(count)
         finally:
             halt_once()
 
 
-def stream_video(path: str | Path) -> VideoStream:
+    def _short(self, count: int) -> None:
+        """A plain video that decoded to fewer frames than its container declares: refuse when it is
+        badly short (a file cut off: the rest of the demonstration is missing), note it otherwise
+        (containers that estimate their count from the duration can be off by a frame or two)."""
+        note = f"{self.path} decoded to {count} of the {self._len} frames its container declares"
+        if self._len - count > max(SHORT_FRAMES, SHORT_SHARE * self._len) and not self.allow_short:
+            raise RecordingError(f"{note}: the file is cut short or damaged; pass allow_truncated=True "
+                                 "(handfold track --allow-truncated) to use the frames there are")
+        self.notes.append(note)
+
+
+#: A plain video may decode to this many frames (or this share of them) fewer than its container
+#: declares before it is refused as cut short.
+SHORT_FRAMES = 2
+SHORT_SHARE = 0.02
+
+
+def stream_video(path: str | Path, allow_short: bool = False) -> VideoStream:
     """The colour frames of a recording folder (its rgb.mp4) or of a plain video file, streamed.
 
     A folder must hold a valid camera.json whose image size is the video's, and its video must have
     the frame count recording.json states (checked when the stream ends); the depth and IR streams
-    are not read (tracking needs colour only; `open_recording` reads and cross-checks them all).
+    are not read (tracking needs colour only; `open_recording` reads and cross-checks them all). A
+    plain file is checked against the frame count its container declares (see `VideoStream._short`;
+    `allow_short` accepts a file cut short).
     """
     path = Path(path)
     if not path.is_dir():
-        return VideoStream(path)
+        return VideoStream(path, allow_short=allow_short)
     camera, info = read_metadata(path)
     stream = VideoStream(path / "rgb.mp4", expected_frames=int(info["frames"]) if "frames" in info else None)
     if stream.frame_size != (camera.width, camera.height):
@@ -530,6 +575,9 @@ class Recording:
             times = np.array([float(r.split(",")[1]) for r in rows])
         except (IndexError, ValueError) as err:
             raise RecordingError(f"{path} must have lines 'frame,time_s': {err}") from err
+        if not np.all(np.isfinite(times)):
+            raise RecordingError(f"{path}: line {int(np.flatnonzero(~np.isfinite(times))[0]) + 2} has a time that is "
+                                 "not a finite number")
         if times.size > 1 and np.any(np.diff(times) <= 0):
             raise RecordingError(f"{path}: timestamps must increase")
         return times

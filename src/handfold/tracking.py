@@ -400,11 +400,32 @@ class Episode:
         return {"format": "handfold-episode", "version": 1, **asdict(self)}
 
     @staticmethod
-    def from_dict(data: dict) -> "Episode":
+    def from_dict(data: dict, where: str = "episode") -> "Episode":
+        """An episode from its JSON, every field checked (a FieldError, a ValueError, names `where`
+        and the field: a hand-edited or truncated file must not reach the dataset builder)."""
+        from .checks import FieldError, json_object
+
+        json_object(data, where)
         if data.get("format") != "handfold-episode":
-            raise ValueError("not a handfold episode (missing format: handfold-episode)")
+            raise ValueError(f"{where} is not a handfold episode (missing format: handfold-episode)")
         fields_ = {k: v for k, v in data.items() if k not in ("format", "version")}
-        fields_["steps"] = [Step(**s) for s in fields_["steps"]]
+        known = set(Episode.__dataclass_fields__)
+        missing = sorted({"recording", "image_size", "steps", "still_intervals", "config"} - set(fields_))
+        if missing or set(fields_) - known:
+            raise FieldError(f"{where}: missing fields {missing}, unknown fields {sorted(set(fields_) - known)}")
+        if not isinstance(fields_["recording"], str):
+            raise FieldError(f"{where}: recording must be a folder or file name, got {fields_['recording']!r}")
+        fields_["image_size"] = _pair(fields_["image_size"], f"{where}: image_size", minimum=1)
+        fields_["still_intervals"] = _intervals(fields_["still_intervals"], f"{where}: still_intervals")
+        if not isinstance(fields_["config"], dict):
+            raise FieldError(f"{where}: config must be an object, got {fields_['config']!r}")
+        if not isinstance(fields_.get("warnings", []), list):
+            raise FieldError(f"{where}: warnings must be a list of strings")
+        if "n_frames" in fields_:
+            fields_["n_frames"] = _int(fields_["n_frames"], f"{where}: n_frames")
+        if not isinstance(fields_["steps"], list):
+            raise FieldError(f"{where}: steps must be a list, got {type(fields_['steps']).__name__}")
+        fields_["steps"] = [_step(s, f"{where}: steps[{k}]") for k, s in enumerate(fields_["steps"])]
         return Episode(**fields_)
 
     def save(self, path: str | Path) -> Path:
@@ -416,7 +437,60 @@ class Episode:
 
     @staticmethod
     def load(path: str | Path) -> "Episode":
-        return Episode.from_dict(json.loads(Path(path).read_text()))
+        """Read an episode file; ValueError (naming the file) when it is not valid JSON or not an episode."""
+        try:
+            data = json.loads(Path(path).read_text())
+        except json.JSONDecodeError as err:
+            raise ValueError(f"{path} is not valid JSON (truncated?): {err}") from None
+        return Episode.from_dict(data, where=str(path))
+
+
+def _int(value, where: str, minimum: int = 0) -> int:
+    from .checks import number
+
+    return number(value, where, integer=True, minimum=minimum)
+
+
+def _pair(value, where: str, integer: bool = True, minimum: float | None = 0) -> list:
+    from .checks import number_list
+
+    return number_list(value, where, length=2, integer=integer, minimum=minimum)
+
+
+def _intervals(value, where: str) -> list[list[int]]:
+    from .checks import FieldError
+
+    if not isinstance(value, list):
+        raise FieldError(f"{where} must be a list of [start, end] frame pairs")
+    pairs = [_pair(v, f"{where}[{k}]") for k, v in enumerate(value)]
+    for k, (a, b) in enumerate(pairs):
+        if b < a:
+            raise FieldError(f"{where}[{k}] ends (frame {b}) before it starts (frame {a})")
+    return pairs
+
+
+def _step(data, where: str) -> Step:
+    """One step of an episode's JSON, checked field by field."""
+    from .checks import FieldError, json_object, number
+
+    json_object(data, where)
+    names = set(Step.__dataclass_fields__)
+    if set(data) != names:
+        raise FieldError(f"{where}: missing fields {sorted(names - set(data))}, unknown {sorted(set(data) - names)}")
+    values = dict(data)
+    values["pick"] = _pair(data["pick"], f"{where}: pick", integer=False, minimum=None)
+    values["place"] = _pair(data["place"], f"{where}: place", integer=False, minimum=None)
+    for name in ("grasp_frame", "release_frame", "pick_frame", "place_frame"):
+        values[name] = _int(data[name], f"{where}: {name}")
+    for name in ("observation_before", "observation_after"):
+        values[name] = None if data[name] is None else _int(data[name], f"{where}: {name}")
+    for name in ("before_interval", "after_interval"):
+        values[name] = None if data[name] is None else _intervals([data[name]], f"{where}: {name}")[0]
+    values["confidence"] = number(data["confidence"], f"{where}: confidence", minimum=0.0, maximum=1.0)
+    if values["release_frame"] < values["grasp_frame"]:
+        raise FieldError(f"{where}: released (frame {values['release_frame']}) before it grasped "
+                         f"(frame {values['grasp_frame']})")
+    return Step(**values)
 
 
 def pinch_point(landmarks: np.ndarray, offset: float = 0.0) -> np.ndarray:
@@ -513,18 +587,20 @@ def extract_episode(track: HandTrack, config: TrackerConfig | None = None, recor
 
 
 def track_recording(path: str | Path, config: TrackerConfig | None = None, progress: bool = False,
-                    max_frames: int | None = None) -> tuple[Episode, HandTrack]:
+                    max_frames: int | None = None, allow_truncated: bool = False) -> tuple[Episode, HandTrack]:
     """Track a recording folder (or a plain video file): the Episode and the per-frame track.
 
     Only the colour video is read, streamed: frames are decoded on another thread while MediaPipe
-    reads the previous ones.
+    reads the previous ones. A plain video that decodes to far fewer frames than its container
+    declares (cut off) raises RecordingError unless `allow_truncated`; then, or for a frame or two
+    fewer, the episode's warnings say so.
     """
     from .recording import stream_video
 
     if max_frames is not None and int(max_frames) < 1:
         raise ValueError(f"max_frames must be >= 1, got {max_frames}")
     path = Path(path)
-    stream = stream_video(path)
+    stream = stream_video(path, allow_short=allow_truncated)
     n = len(stream) or max_frames
     if max_frames is not None and n is not None:
         n = min(n, max_frames)
@@ -533,6 +609,8 @@ def track_recording(path: str | Path, config: TrackerConfig | None = None, progr
         track = track_hands(itertools.islice(frames, max_frames), config, n_frames=n, progress=progress)
     finally:
         frames.close()  # stops the decoding thread when only the first frames were wanted
-    return extract_episode(track, config, recording=str(path)), track
+    episode = extract_episode(track, config, recording=str(path))
+    episode.warnings.extend(stream.notes)
+    return episode, track
 
 

@@ -120,11 +120,44 @@ def run_paths(out: str | Path) -> dict[str, Path]:
             "config": Path(f"{stem}.json")}
 
 
+def check_run_paths(paths: dict[str, Path], data: str | Path | None = None) -> None:
+    """Refuse (ValueError) a run whose files would overwrite each other or the dataset: `--out
+    model.json` would make the run summary (stem + .json) the best checkpoint itself."""
+    from .checks import distinct_outputs
+    from .dataset.build import MANIFEST, SPLITS
+
+    names = {"best": "best checkpoint", "last": "resume state (.last.pt)", "log": "training log (.log.jsonl)",
+             "config": "run summary (.json)"}
+    inputs = [] if data is None else [Path(data) / MANIFEST, *(Path(data) / f"{s}.npz" for s in SPLITS)]
+    distinct_outputs({names[k]: v for k, v in paths.items()}, inputs)
+    if paths["best"].suffix != ".pt":
+        raise ValueError(f"the checkpoint {paths['best']} should end in .pt (its summary is written beside it as "
+                         f"{paths['config'].name})")
+
+
 def pick_device(device: str | torch.device | None = None) -> torch.device:
-    """`device` if given, else CUDA when present, else CPU."""
-    if device is not None:
-        return torch.device(device)
-    return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    """`device` if given, else CUDA when present, else CPU.
+
+    Refuses (ValueError) a name torch does not know ("banana") and a CUDA device this machine lacks,
+    so that a run does not fail at its first step.
+    """
+    if device is None:
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    try:
+        chosen = torch.device(device)
+    except (RuntimeError, TypeError) as err:
+        raise ValueError(f"device {device!r} is not a torch device name (cpu, cuda, cuda:0, mps)") from None
+    if chosen.type == "cuda":
+        count = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        if count == 0:
+            raise ValueError(f"device {device!r}: this machine has no CUDA GPU torch can use (use cpu)")
+        if chosen.index is not None and chosen.index >= count:
+            raise ValueError(f"device {device!r}: this machine has {count} CUDA device(s)")
+    elif chosen.type not in ("cpu", "mps"):
+        raise ValueError(f"device {device!r}: training runs on cpu or cuda")
+    elif chosen.type == "mps" and not torch.backends.mps.is_available():
+        raise ValueError(f"device {device!r}: MPS is not available on this machine")
+    return chosen
 
 
 def _batch_indices(n: int, batch_size: int, seed: int, step: int) -> tuple[int, np.ndarray]:
@@ -211,12 +244,52 @@ def _saved_config(saved) -> "TrainConfig | None":
         return None
 
 
+def _log_record(line: str, where: str) -> dict:
+    from .checks import field, json_object
+
+    try:
+        record = json_object(json.loads(line), where)
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{where} is not valid JSON: {err}") from None
+    field(record, "step", where, integer=True, minimum=0)
+    for key, value in record.items():
+        # losses and errors are numbers (NaN included: a diverged run is a fact to plot), "best" a flag
+        expected = bool if key == "best" else (int, float)
+        if not isinstance(value, expected) or (expected != bool and isinstance(value, bool)):
+            raise ValueError(f"{where}: {key} must be {'true or false' if key == 'best' else 'a number'}, "
+                             f"got {value!r}")
+    return record
+
+
+def read_training_log(path: str | Path) -> list[dict]:
+    """A run's `.log.jsonl` as records ({"step", "loss"} and the validations' figures), each checked:
+    a JSON object with an integer step and numbers, or ValueError naming the file and line.
+    A torn last line (the run was killed while writing it) is left out with a warning."""
+    path = Path(path)
+    lines = path.read_text().splitlines()
+    records = []
+    for k, line in enumerate(lines):
+        if not line.strip():
+            continue
+        try:
+            records.append(_log_record(line, f"{path} line {k + 1}"))
+        except ValueError:
+            if k == len(lines) - 1 and not path.read_text().endswith("\n"):
+                warnings.warn(f"{path}: the last line is incomplete (the run was interrupted); left out",
+                              stacklevel=2)
+                break
+            raise
+    return records
+
+
 def _trim_log(path: Path, step: int) -> None:
     """Keep only log lines up to `step` (what the resumed-from checkpoint had seen)."""
     if not path.exists():
         return
-    lines = [ln for ln in path.read_text().splitlines() if ln.strip() and json.loads(ln).get("step", 0) <= step]
-    write_text_atomic(path, "".join(ln + "\n" for ln in lines))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # a torn last line is what resuming repairs
+        records = [r for r in read_training_log(path) if r["step"] <= step]
+    write_text_atomic(path, "".join(json.dumps(r) + "\n" for r in records))
 
 
 def train(data: str | Path | StoredDataset, out: str | Path, config: TrainConfig | None = None,
@@ -242,6 +315,7 @@ def train(data: str | Path | StoredDataset, out: str | Path, config: TrainConfig
         warnings.warn(f"training with sigma {config.model.sigma}, not HEATMAP_SIGMA {HEATMAP_SIGMA}: the policy "
                       f"will feed the checkpoint's own sigma", stacklevel=2)
     paths = run_paths(out)
+    check_run_paths(paths, stored.path)
     paths["best"].parent.mkdir(parents=True, exist_ok=True)
 
     model = build_model(config.model, seed=config.seed).to(device)

@@ -315,6 +315,34 @@ def _median(values: Iterable[float]) -> float | None:
     return float(np.median(v)) if v else None
 
 
+def _is_within(path: Path, folder: Path) -> bool:
+    """Whether `path` is `folder` or lies somewhere inside it (links and `..` resolved)."""
+    path, folder = path.resolve(), folder.resolve()
+    return path == folder or folder in path.parents
+
+
+def _check_replaceable(out: Path) -> None:
+    """Refuse to replace `out` unless it is a dataset folder this module wrote: a manifest of this
+    format and nothing but the files a dataset holds (a folder of someone's notes that happens to
+    hold a manifest.json is not one)."""
+    if not out.is_dir():
+        raise DatasetError(f"{out} exists and is a file, not a dataset folder; refusing to replace it")
+    entries = sorted(p.name for p in out.iterdir())
+    if not entries:
+        return
+    try:
+        manifest = json.loads((out / MANIFEST).read_text())
+    except (OSError, ValueError):
+        manifest = None
+    if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
+        raise DatasetError(f"{out} exists and is not a handfold dataset (no {MANIFEST} of format {FORMAT!r}); "
+                           "refusing to replace it")
+    foreign = [name for name in entries if name not in {MANIFEST, *(f"{s}.npz" for s in SPLITS)}]
+    if foreign:
+        raise DatasetError(f"{out} holds files a dataset does not ({foreign[:5]}); refusing to replace it: "
+                           "move them, or choose another --out")
+
+
 def build_dataset(episodes: Sequence[str | Path], out: str | Path, config: DatasetConfig | None = None,
                   split: dict[str, str] | None = None, overwrite: bool = False, progress: bool = False) -> dict:
     """Label, split, augment and store tracked episodes; returns the manifest written to `out`.
@@ -330,11 +358,14 @@ def build_dataset(episodes: Sequence[str | Path], out: str | Path, config: Datas
     out = Path(out)
     if not episodes:
         raise DatasetError("no episodes given: pass episode JSON files made by `handfold track`")
+    inside = [str(p) for p in episodes if _is_within(Path(p), out)]
+    if inside:
+        raise DatasetError(f"the episodes {inside} lie inside the output folder {out}; writing the dataset there "
+                           "would delete them: choose another --out")
     if out.exists():
         if not overwrite:
             raise DatasetError(f"{out} already exists; pass overwrite=True (--overwrite) to replace it")
-        if out.is_file() or (any(out.iterdir()) and not (out / MANIFEST).exists()):
-            raise DatasetError(f"{out} exists and is not a handfold dataset; refusing to replace it")
+        _check_replaceable(out)
     out.parent.mkdir(parents=True, exist_ok=True)
 
     labels: list[EpisodeLabels] = []
@@ -352,6 +383,10 @@ def build_dataset(episodes: Sequence[str | Path], out: str | Path, config: Datas
         missing = [n for n in names if split.get(n) not in SPLITS]
         if missing:
             raise DatasetError(f"split gives no 'train' / 'validation' for {missing}")
+    inside = sorted({e.recording for e in labels if e.recording and _is_within(Path(e.recording), out)})
+    if inside:
+        raise DatasetError(f"the recordings {inside} lie inside the output folder {out}; writing the dataset there "
+                           "would delete them: choose another --out")
     per_split = {s: [(k, a) for k, e in enumerate(labels) if split[e.name] == s for a in e.actions] for s in SPLITS}
     if not per_split["train"]:
         reasons = "; ".join(f"{d['episode']} step {d['step']}: {d['reason']}" for e in labels for d in e.dropped[:3])
@@ -427,6 +462,35 @@ class StoredDataset:
         return DatasetConfig.from_dict(self.manifest["config"])
 
 
+def _check_manifest(manifest, mpath: Path) -> None:
+    """The manifest fields `load_dataset` reads, each of the right type (DatasetError naming the field)."""
+    from ..checks import FieldError, field, json_object
+
+    try:
+        json_object(manifest, str(mpath))
+        if manifest.get("format") != FORMAT:
+            raise DatasetError(f"{mpath} is not a {FORMAT} manifest")
+        if manifest.get("version") != VERSION:
+            raise DatasetError(f"{mpath} has version {manifest.get('version')}; this handfold reads version {VERSION}")
+        size = field(manifest, "observation_size", str(mpath), integer=True, minimum=1)
+        if size != OBSERVATION_SIZE:
+            raise DatasetError(f"{mpath}: observation_size {size}; this handfold reads {OBSERVATION_SIZE}")
+        for key in ("files", "counts", "config"):
+            json_object(manifest.get(key), f"{mpath}: {key}")
+        for s in SPLITS:
+            entry = json_object(manifest["files"].get(f"{s}.npz", {}), f"{mpath}: files.{s}.npz")
+            if entry:
+                field(entry, "bytes", f"{mpath}: files.{s}.npz", integer=True, minimum=0)
+                if not isinstance(entry.get("sha256"), str):
+                    raise FieldError(f"{mpath}: files.{s}.npz.sha256 must be a hex string")
+            field(json_object(manifest["counts"].get(s), f"{mpath}: counts.{s}"), "samples",
+                  f"{mpath}: counts.{s}", integer=True, minimum=0)
+        if not isinstance(manifest.get("content_sha256"), str):
+            raise FieldError(f"{mpath}: content_sha256 must be a hex string")
+    except FieldError as err:
+        raise DatasetError(str(err)) from None
+
+
 def load_dataset(path: str | Path, verify: bool = True) -> StoredDataset:
     """Load a dataset folder; with `verify`, check every file's size and sha256 against the manifest
     (a truncated or edited file raises DatasetError naming it) and the arrays' shapes."""
@@ -438,10 +502,7 @@ def load_dataset(path: str | Path, verify: bool = True) -> StoredDataset:
         manifest = json.loads(mpath.read_text())
     except json.JSONDecodeError as err:
         raise DatasetError(f"{mpath} is not valid JSON (truncated?): {err}") from err
-    if manifest.get("format") != FORMAT:
-        raise DatasetError(f"{mpath} is not a {FORMAT} manifest")
-    if manifest.get("version") != VERSION:
-        raise DatasetError(f"{mpath} has version {manifest.get('version')}; this handfold reads version {VERSION}")
+    _check_manifest(manifest, mpath)
     splits = {}
     for s in SPLITS:
         name = f"{s}.npz"

@@ -44,12 +44,12 @@ def ground_truth_episode(recording: str | Path):
     the true pick and place pixels and pinch frames, and the true still intervals, from its
     ground_truth.json. The observation before an action is the last frame of the still interval
     before it, the one after the first frame of the interval after it (the cloth is at rest in both)."""
-    from ..recording import CameraInfo, load_ground_truth
+    from ..recording import load_ground_truth, read_metadata
     from ..tracking import Episode, Step
 
     recording = Path(recording)
     truth = load_ground_truth(recording)
-    camera = CameraInfo.from_dict(json.loads((recording / "camera.json").read_text()))
+    camera, _ = read_metadata(recording)
     steps = []
     for action in truth["actions"]:
         before, after = [int(v) for v in action["observation_before"]], [int(v) for v in action["observation_after"]]
@@ -192,6 +192,10 @@ def run_from_arguments(args: argparse.Namespace) -> int:
     unknown = [v for v in args.variants if v not in ABLATIONS]
     if unknown:
         print(f"handfold ablate: unknown variants {unknown}; valid: {', '.join(ABLATIONS)}", file=sys.stderr)
+        return 2
+    blocked = [p for p in (Path(args.out), *Path(args.out).parents) if p.exists() and not p.is_dir()]
+    if blocked:
+        print(f"handfold ablate: --out {args.out}: {blocked[0]} is a file, not a folder", file=sys.stderr)
         return 2
     for name in args.variants:
         try:

@@ -106,22 +106,28 @@ class Calibration:
     @staticmethod
     def from_dict(data: dict) -> "Calibration":
         """Rebuild a calibration from `to_dict`'s output (residuals are recomputed, not trusted)."""
+        from ..checks import FieldError, field
+
+        if not isinstance(data, dict):
+            raise CalibrationError(f"a calibration is a JSON object ({{...}}), got {type(data).__name__}")
         if data.get("format") != CALIBRATION_FORMAT:
             raise CalibrationError(f"not a handfold calibration: format {data.get('format')!r}, "
                                    f"expected {CALIBRATION_FORMAT!r}")
         missing = {"matrix", "table_z", "pixels", "robot_points"} - set(data)
         if missing:
             raise CalibrationError(f"the calibration lacks {sorted(missing)}")
-        matrix = np.asarray(data["matrix"], dtype=np.float64)
-        pixels = np.asarray(data["pixels"], dtype=np.float64).reshape(-1, 2)
-        robot = np.asarray(data["robot_points"], dtype=np.float64).reshape(-1, 3)
-        if matrix.shape != (2, 3) or not np.all(np.isfinite(matrix)):
-            raise CalibrationError(f"a calibration matrix must be 2x3 and finite, got {matrix.tolist()}")
+        try:
+            table_z = field(data, "table_z", "the calibration")
+        except FieldError as err:
+            raise CalibrationError(str(err)) from None
+        matrix = _number_array(data["matrix"], "matrix", (2, 3))
+        pixels = _number_array(data["pixels"], "pixels", (None, 2))
+        robot = _number_array(data["robot_points"], "robot_points", (None, 3))
         if abs(np.linalg.det(matrix[:, :2])) < 1e-12:
             raise CalibrationError("the stored calibration matrix is singular")
         if len(pixels) != len(robot):
             raise CalibrationError(f"{len(pixels)} pixels but {len(robot)} robot points stored")
-        return Calibration(matrix, float(data["table_z"]), pixels, robot)
+        return Calibration(matrix, table_z, pixels, robot)
 
     def save(self, path: str | Path) -> Path:
         """Write the calibration as JSON, atomically."""
@@ -138,6 +144,27 @@ class Calibration:
         except json.JSONDecodeError as err:
             raise CalibrationError(f"{path} is not valid JSON: {err}") from err
         return Calibration.from_dict(data)
+
+
+def _number_array(value, name: str, shape: tuple[int | None, int]) -> np.ndarray:
+    """A stored list of lists as a finite float array of `shape` (None: any length), or CalibrationError."""
+    def numbers_only(v) -> bool:
+        if isinstance(v, list):
+            return all(numbers_only(x) for x in v)
+        return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+    if not isinstance(value, list) or not numbers_only(value):
+        raise CalibrationError(f"the calibration's {name} must be a list of lists of numbers")
+    try:
+        array = np.asarray(value, dtype=np.float64)
+    except ValueError:
+        raise CalibrationError(f"the calibration's {name} has rows of different lengths") from None
+    rows, cols = shape
+    if array.ndim != 2 or array.shape[1] != cols or (rows is not None and array.shape[0] != rows):
+        raise CalibrationError(f"the calibration's {name} must have shape ({rows or 'N'}, {cols}), got {array.shape}")
+    if not np.all(np.isfinite(array)):
+        raise CalibrationError(f"the calibration's {name} holds non-finite values")
+    return array
 
 
 def fit_calibration(pixels, robot_points, table_z: float | None = None,

@@ -1,7 +1,8 @@
 """`ClothFoldEnv`: the cloth world as a Gymnasium environment (id ``handfold/ClothFold-v0``).
 
 An action is a pick and a place pixel of the overhead camera, ``[pick_u, pick_v, place_u,
-place_v]``. The grasp width follows the paper's heuristic by default (wide near the mask edge or
+place_v]``; `action_space` is exactly the pixels that see the table (`legal_pixel_box`), so
+`action_space.sample()` is always a legal action. The grasp width follows the paper's heuristic by default (wide near the mask edge or
 when placing onto the cloth, a top-layer pinch otherwise). Observations are the camera's depth
 (metres), IR and RGB images; `info` carries the paper's metrics, per step and best-so-far.
 """
@@ -22,6 +23,29 @@ from .world import METRIC_SIZE, ClothWorld
 
 INITIAL_STATES = ("crumpled", "smooth", "evaluation")
 GRASP_MODES = {"paper": None, "narrow": NARROW_GRASP, "wide": WIDE_GRASP}
+
+
+def legal_pixel_box(world: ClothWorld, margin_px: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
+    """The camera pixels (u, v) whose ray meets the table: ((u_min, v_min), (u_max, v_max)), float32.
+
+    The world refuses a pick or place off the table, and a cloth above the table only moves a
+    pixel's table point towards the camera's centre, so this box is exactly the legal pixels (less
+    `margin_px` for rounding). Needs a camera whose image axes run along the table's edges (yaw a
+    multiple of 90 degrees) and whose centre lies over the table; another camera raises ValueError.
+    """
+    camera = world.camera
+    half = world.config.table.half
+    corners = camera.table_to_pixel(np.array([[-half, -half], [half, -half], [half, half], [-half, half]]))
+    low, high = corners.min(axis=0), corners.max(axis=0)
+    aligned = np.all(np.isclose(corners, low, atol=1e-6) | np.isclose(corners, high, atol=1e-6))
+    centre = camera.pixel_to_table(np.array([camera.config.cx, camera.config.cy]))[:2]
+    if not aligned or np.any(np.abs(centre) > half):
+        raise ValueError("ClothFoldEnv needs a camera looking straight down with its image axes along the "
+                         "table's edges (yaw a multiple of 90 degrees) and its centre over the table")
+    h, w = camera.image_size
+    low = np.maximum(low + margin_px, 0.0)
+    high = np.minimum(high - margin_px, [w - 1, h - 1])
+    return low.astype(np.float32), high.astype(np.float32)
 
 
 class ClothFoldEnv(gym.Env):
@@ -52,9 +76,8 @@ class ClothFoldEnv(gym.Env):
                 "rgb": spaces.Box(0, 255, (h, w, 3), np.uint8),
             }
         )
-        self.action_space = spaces.Box(
-            low=np.zeros(4, np.float32), high=np.array([w - 1, h - 1, w - 1, h - 1], np.float32), dtype=np.float32
-        )
+        low, high = legal_pixel_box(self.world)
+        self.action_space = spaces.Box(low=np.tile(low, 2), high=np.tile(high, 2), dtype=np.float32)
         self._frame = None
         self._steps = 0
         self._best_iou = 0.0
@@ -98,8 +121,10 @@ class ClothFoldEnv(gym.Env):
         if a.shape != (4,) or not np.all(np.isfinite(a)):
             raise ValueError(f"action must be 4 finite numbers [pick_u, pick_v, place_u, place_v], got {a.tolist()}")
         if not self.action_space.contains(a.astype(np.float32)):
-            h, w = self.world.camera.image_size
-            raise ValueError(f"action {a.tolist()} has a pixel outside the {w}x{h} image")
+            raise ValueError(f"action {a.tolist()} has a pixel off the table: pick and place must lie in "
+                             f"u [{self.action_space.low[0]:.2f}, {self.action_space.high[0]:.2f}], "
+                             f"v [{self.action_space.low[1]:.2f}, {self.action_space.high[1]:.2f}] (action_space)")
+        a = np.clip(a, self.action_space.low, self.action_space.high)  # float32 rounding at the bounds
         previous_iou = self._last_iou
         width = self._grasp_width(a[:2], a[2:])
         result = self.world.pick_and_place_pixels(a[:2], a[2:], width)
