@@ -364,6 +364,8 @@ def test_outputs_into_a_missing_folder_are_made(tmp_path, capsys):
     assert main(["evaluate", "--method", "random", "--task", "smooth", "--runs", "1", "--steps", "1",
                  "--workers", "1", "--json", str(deep / "eval.json")]) == 0
     assert json.loads((deep / "eval.json").read_text())["method"] == "random"
+    assert main(["demonstrate", "--max-actions", "1", "--json", str(deep / "demo" / "demo.json")]) == 0
+    assert json.loads((deep / "demo" / "demo.json").read_text())["actions"] == 1
     assert main(["track", str(RECORDING), "--max-frames", "170", "--out", str(deep / "ep" / "episode.json")]) == 0
     assert json.loads((deep / "ep" / "episode.json").read_text())["format"] == "handfold-episode"
 

@@ -43,6 +43,28 @@ def test_the_filter_drops_library_noise_and_keeps_everything_else():
                              b"Traceback (most recent call last):\n  a real error\n")
 
 
+LINGERING = r'''
+import os, subprocess, sys, time
+from handfold.quiet import library_noise_filtered
+started = time.time()
+with library_noise_filtered():
+    child = subprocess.Popen([sys.executable, "-c", "import os, time; time.sleep(2); "
+                              "os.write(2, b'W0000 00:00:17.5  12 gl_context.cc:40] late noise\\n'); "
+                              "os.write(2, b'a late line from the child\\n')"])
+    os.write(2, b"the parent's line\n")
+print(f"{time.time() - started:.2f}", flush=True)
+child.wait()
+'''
+
+
+def test_the_filter_returns_at_once_while_a_child_holds_its_pipe():
+    """A worker or multiprocessing's resource tracker may outlive the command: leaving the filter
+    must not wait for it, and what the child writes later is still filtered and still shown."""
+    result = subprocess.run([sys.executable, "-c", LINGERING], capture_output=True, timeout=60)
+    assert float(result.stdout) < 1.0
+    assert result.stderr == b"the parent's line\na late line from the child\n"
+
+
 def test_progress_bars_are_sparse_when_stderr_is_not_a_terminal():
     code = ("from handfold.quiet import sparse_progress_when_piped; import os; "
             "print(sparse_progress_when_piped(), os.environ.get('TQDM_MININTERVAL'))")

@@ -47,6 +47,7 @@ class _Filter:
         os.dup2(write_fd, target_fd)
         os.close(write_fd)
         self.dropped = 0
+        self.drained = threading.Event()
         self.thread = threading.Thread(target=self._pump, name="stderr filter", daemon=True)
         self.thread.start()
 
@@ -65,6 +66,9 @@ class _Filter:
             *lines, pending = pending.split(b"\n")
             out = []
             for line in lines:
+                if line == _DRAIN:
+                    self.drained.set()
+                    continue
                 kept, noise_at_end = self._clean(line)
                 out.append(kept if noise_at_end else kept + b"\n")  # a noise line takes its newline along
             # a progress bar's "\r..." update has no newline: pass it on now (a log line comes whole)
@@ -75,7 +79,6 @@ class _Filter:
                 self._forward(b"".join(out))
         if pending:
             self._forward(self._clean(pending)[0])
-        os.close(self.read_fd)
 
     def _clean(self, line: bytes) -> tuple[bytes, bool]:
         """`line` (no newline) without its noise, and whether it ended in noise. A progress bar's
@@ -86,14 +89,22 @@ class _Filter:
         return b"\r".join(k for k, p in zip(kept, parts) if k or k == p), kept[-1] != parts[-1]
 
     def close(self) -> None:
+        """Forward what this process wrote, then give the descriptor back. Child processes may still
+        hold the pipe (multiprocessing's resource tracker lives until the parent exits), so the end
+        of what was written is marked in the stream and waited for, not the pipe's end; the pump
+        goes on forwarding what the children write later."""
         for stream in (sys.stderr, sys.__stderr__):
             try:
                 stream.flush()
             except (AttributeError, ValueError, OSError):
                 pass
-        os.dup2(self.saved_fd, self.target_fd)  # closes the pipe's last write end: the pump sees EOF
-        self.thread.join(timeout=5)
-        os.close(self.saved_fd)
+        os.write(self.target_fd, _DRAIN + b"\n")
+        self.drained.wait(timeout=5)
+        os.dup2(self.saved_fd, self.target_fd)
+
+
+#: The line `_Filter.close` writes to learn that everything before it has been forwarded.
+_DRAIN = b"\x00handfold: stderr filter drained\x00"
 
 
 @contextmanager
