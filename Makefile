@@ -6,7 +6,7 @@
 VENV ?= .venv
 PY := $(VENV)/bin/python
 
-.PHONY: setup course test benchmarks clean
+.PHONY: setup course test nbval benchmarks clean
 
 setup:
 	@VENV=$(VENV) $(if $(PYTHON),PYTHON=$(PYTHON)) bash tools/setup_venv.sh
@@ -16,6 +16,14 @@ course: setup
 
 test: setup
 	$(PY) -m pytest -q
+
+# the notebooks whose defaults are quick (minutes), run as they stand with nbval (lax: cells must run,
+# outputs are not compared); 03 (trains) and 04 (260 closed-loop episodes) run in `make test` with
+# small parameters and in `make course` at their defaults
+QUICK_NOTEBOOKS := notebooks/00_the_cloth_world.ipynb notebooks/01_hand_tracking.ipynb \
+	notebooks/02_building_the_dataset.ipynb notebooks/05_robot_deployment.ipynb
+nbval: setup
+	$(PY) -m pytest -q -p no:cacheprovider --nbval-lax $(QUICK_NOTEBOOKS)
 
 benchmarks: setup
 	$(PY) benchmarks/cloth_world.py

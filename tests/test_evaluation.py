@@ -350,6 +350,9 @@ def test_place_given_pick_rows_and_their_summary(tmp_path):
         place = policy.place_given(arrays["observation"][i].astype(np.float32), np.rint(arrays["pick"][i]),
                                    arrays["mask"][i]).place
         assert r["place_error_px"] == pytest.approx(float(np.linalg.norm(place - arrays["place"][i])))
+        pick = np.rint(arrays["pick"][i])
+        ratio = np.linalg.norm(place - pick) / np.linalg.norm(arrays["place"][i] - pick)
+        assert r["length_ratio"] == pytest.approx(ratio)
         assert r["phase"] == {1: "fold2", 2: "fold1"}.get(lengths[r["episode"]] - r["step"], "smooth")
     assert {r["phase"] for r in rows} == {"smooth", "fold1", "fold2"}
     summary = place_rows(rows)
@@ -365,6 +368,17 @@ def test_place_given_pick_rows_and_their_summary(tmp_path):
         place_given_pick(_checkpoint(tmp_path, "pickplace"), tmp_path / "ds")
     with pytest.raises(ValueError, match="limit"):
         place_given_pick(ckpt, tmp_path / "ds", limit=0)
+
+
+def test_move_agreement_tells_a_short_place_from_a_wrong_direction():
+    from handfold.evaluation.diagnostics import move_agreement
+
+    short = move_agreement([5.0, 0.0], [10.0, 0.0])
+    assert short["length_ratio"] == pytest.approx(0.5) and short["direction_error_deg"] == pytest.approx(0.0)
+    turned = move_agreement([0.0, -10.0], [10.0, 0.0])
+    assert turned["length_ratio"] == pytest.approx(1.0) and turned["direction_error_deg"] == pytest.approx(90.0)
+    assert move_agreement([-3.0, 0.0], [6.0, 0.0])["direction_error_deg"] == pytest.approx(180.0)
+    assert np.isnan(move_agreement([0.0, 0.0], [6.0, 0.0])["direction_error_deg"])
 
 
 def test_place_rows_take_medians_per_split_and_phase():

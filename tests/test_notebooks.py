@@ -23,6 +23,25 @@ def test_there_are_notebooks():
     assert NOTEBOOKS
 
 
+def _cells(nb) -> list[tuple]:
+    return [(c.cell_type, c.source, sorted(c.metadata.get("tags", []))) for c in nb.cells]
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
+def test_each_notebook_is_the_same_as_its_text_source(path):
+    """The jupytext py:percent file is the source; the .ipynb beside it must hold the same cells,
+    without outputs. After editing either: `jupytext --sync notebooks/*.py`."""
+    jupytext = pytest.importorskip("jupytext")
+    nbformat = pytest.importorskip("nbformat")
+    source = path.with_suffix(".py")
+    assert source.is_file(), f"{path.name} has no paired {source.name}"
+    text, notebook = jupytext.read(source), nbformat.read(path, as_version=4)
+    assert _cells(text) == _cells(notebook), f"{path.name} and {source.name} differ: run jupytext --sync"
+    assert notebook.metadata.get("jupytext", {}).get("formats") == "ipynb,py:percent"
+    assert all(not c.get("outputs") and c.get("execution_count") is None
+               for c in notebook.cells if c.cell_type == "code"), f"{path.name} keeps outputs"
+
+
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.name)
 def test_notebook_has_a_parameters_cell(path):
     cells = json.loads(path.read_text())["cells"]

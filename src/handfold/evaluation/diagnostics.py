@@ -12,6 +12,9 @@ not an augmented copy) the network is given the demonstrated pick and asked for 
 - **score of the demonstrated pick**: that pick's place-map peak (the policy's pick score), and the
   share of the cloth's picks that score higher (0: the policy would choose it; well above 0, with a
   score near 0: the network treats it as it was taught to treat negative picks);
+- the predicted move against the demonstrated one (`move_agreement`): its length over the
+  demonstrated length and the angle between them, so a place that falls short tells itself apart
+  from one that goes astray;
 - the demonstrated move's length, and optionally the Pick+Place baseline's place error (its place
   does not depend on the pick).
 
@@ -31,6 +34,7 @@ dataset whose content hash is not the checkpoint's `data_sha256` is warned about
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Sequence
 
@@ -116,12 +120,25 @@ def place_given_pick(checkpoint: str | Path, dataset: str | Path, splits: Sequen
                    "step": int(arrays["action_step"][action]), "phase": phases[action],
                    "move_px": float(np.linalg.norm(place - pick)),
                    "place_error_px": float(np.linalg.norm(decision.place - place)),
+                   **move_agreement(decision.place - pixel, place - pixel),
                    "pick_score": decision.score, "share_above": float(np.mean(scores > decision.score))}
             row["within"] = row["place_error_px"] <= WITHIN_PX
             if baseline is not None:
                 row["pickplace_place_error_px"] = float(np.linalg.norm(baseline.decide(depth, mask).place - place))
             rows.append(row)
     return rows
+
+
+def move_agreement(predicted: np.ndarray, demonstrated: np.ndarray) -> dict:
+    """How a predicted move (place - pick) compares with the demonstrated one: `length_ratio` (its
+    length over the demonstrated length) and `direction_error_deg` (the angle between them, 0-180);
+    NaN where either move has no length. Tells a place that falls short from one that goes astray."""
+    predicted, demonstrated = np.asarray(predicted, np.float64), np.asarray(demonstrated, np.float64)
+    a, b = float(np.linalg.norm(predicted)), float(np.linalg.norm(demonstrated))
+    if a < 1e-9 or b < 1e-9:
+        return {"length_ratio": a / b if b >= 1e-9 else math.nan, "direction_error_deg": math.nan}
+    cosine = float(np.clip(np.dot(predicted, demonstrated) / (a * b), -1.0, 1.0))
+    return {"length_ratio": a / b, "direction_error_deg": math.degrees(math.acos(cosine))}
 
 
 def place_rows(rows: Sequence[dict]) -> list[dict]:
@@ -140,6 +157,9 @@ def place_rows(rows: Sequence[dict]) -> list[dict]:
                    "within": float(np.mean([r["within"] for r in mine])),
                    "pick_score": float(np.median([r["pick_score"] for r in mine])),
                    "share_above": float(np.median([r["share_above"] for r in mine]))}
+            if all("length_ratio" in r for r in mine):
+                row["length_ratio"] = float(np.nanmedian([r["length_ratio"] for r in mine]))
+                row["direction_error_deg"] = float(np.nanmedian([r["direction_error_deg"] for r in mine]))
             if all("pickplace_place_error_px" in r for r in mine):
                 row["pickplace_place_error_px"] = float(np.median([r["pickplace_place_error_px"] for r in mine]))
             out.append(row)
@@ -149,14 +169,19 @@ def place_rows(rows: Sequence[dict]) -> list[dict]:
 def format_place_rows(rows: Sequence[dict]) -> str:
     """`place_rows` as a markdown table (pixels of the 64x64 observation)."""
     baseline = all("pickplace_place_error_px" in r for r in rows) and bool(rows)
+    moves = all("length_ratio" in r for r in rows) and bool(rows)
     head = ["split", "phase", "actions", "move (px)", "place error given the pick (px)",
             f"within {WITHIN_PX:g} px", "score of the demonstrated pick", "share of picks scoring higher"]
+    if moves:
+        head += ["predicted / demonstrated move length", "direction error (deg)"]
     if baseline:
         head.append("Pick+Place place error (px)")
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         cells = [r["split"], r["phase"], str(r["actions"]), f"{r['move_px']:.1f}", f"{r['place_error_px']:.1f}",
                  f"{r['within']:.2f}", f"{r['pick_score']:.3f}", f"{r['share_above']:.2f}"]
+        if moves:
+            cells += [f"{r['length_ratio']:.2f}", f"{r['direction_error_deg']:.0f}"]
         if baseline:
             cells.append(f"{r['pickplace_place_error_px']:.1f}")
         lines.append("| " + " | ".join(cells) + " |")
