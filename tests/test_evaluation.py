@@ -86,6 +86,12 @@ def test_held_out_runs_start_from_their_own_crumpled_seeds(world_factory):
         evaluate("random", "heldout", configurations=[1])
 
 
+def test_shipped_checkpoints_are_found_from_any_working_folder(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert Path(resolve_checkpoint("picktoplace", None)).is_file()
+    assert default_checkpoint("pickplace").is_file()
+
+
 def test_learned_methods_run_from_a_checkpoint(tmp_path):
     for method in ("picktoplace", "pickplace"):
         ckpt = _checkpoint(tmp_path, method)
@@ -94,7 +100,7 @@ def test_learned_methods_run_from_a_checkpoint(tmp_path):
 
 
 def test_human_pick_takes_the_demonstrators_pick_and_the_networks_place(tmp_path):
-    assert default_checkpoint("human_pick") == Path("data/checkpoints/picktoplace.pt")
+    assert default_checkpoint("human_pick") == Path(__file__).resolve().parents[1] / "data/checkpoints/picktoplace.pt"
     assert "human_pick" not in PAPER_METHODS
     with pytest.raises(CheckpointError):  # it loads a PickToPlace network, not the baseline's
         resolve_checkpoint("human_pick", _checkpoint(tmp_path, "pickplace"))

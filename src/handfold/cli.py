@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import Callable
 
 from .checks import distinct_outputs, option, output_file
+from .io import shipped_data
 
 #: What a recording folder holds (handfold.recording); `track --out` may write none of them.
 RECORDING_FILES = ("rgb.mp4", "depth.npz", "depth", "ir.mp4", "camera.json", "recording.json", "timestamps.csv",
@@ -484,10 +485,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=_COUNT, help="training steps (default: the shipped checkpoint's)")
     p.add_argument("--runs", type=_COUNT, default=5, help="evaluation runs per initial configuration")
     p.add_argument("--tasks", nargs="+", default=["full", "smooth"], help="evaluation tasks")
-    p.add_argument("--base-checkpoint", default="data/checkpoints/picktoplace.pt",
+    p.add_argument("--base-checkpoint", default=str(shipped_data() / "checkpoints" / "picktoplace.pt"),
                    help="the checkpoint whose training recipe the variants change")
-    p.add_argument("--episodes", default="data/episodes", help="folder of tracked episode JSON files")
-    p.add_argument("--recordings", default="data/recordings", help="folder of recordings (for ground truth)")
+    p.add_argument("--episodes", default=str(shipped_data() / "episodes"), help="folder of tracked episode JSON files")
+    p.add_argument("--recordings", default=str(shipped_data() / "recordings"),
+                   help="folder of recordings (for ground truth)")
     p.add_argument("--workers", type=_COUNT, help="evaluation episodes run in parallel (default: one per core)")
     p.set_defaults(func=_ablate)
     p = sub.add_parser("calibrate", help="fit the camera pixel -> robot XY map from simulated clicks")

@@ -38,3 +38,18 @@ def write_json_atomic(path: str | Path, data: dict, indent: int | None = 1) -> P
 def write_text_atomic(path: str | Path, text: str) -> Path:
     """Write text to `path` atomically."""
     return write_atomic(path, lambda f: f.write(text))
+
+
+def shipped_data() -> Path:
+    """The folder of the data the course ships (recordings, episodes, checkpoints, evaluations).
+
+    `HANDFOLD_DATA` if set; else the `data/` folder of the project this package runs from (a source
+    checkout or an editable install: src/handfold/ sits two levels below it); else `data/` in the
+    working directory. Found from the package, not from where a command is started, so that
+    `handfold evaluate` gives the same answer from any folder.
+    """
+    env = os.environ.get("HANDFOLD_DATA")
+    if env:
+        return Path(env)
+    project = Path(__file__).resolve().parents[2] / "data"
+    return project if project.is_dir() else Path("data")

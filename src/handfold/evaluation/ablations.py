@@ -30,12 +30,12 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Sequence
 
-from ..io import write_json_atomic
+from ..io import shipped_data, write_json_atomic
 
 #: Where the course's tracked episodes, recordings and shipped checkpoint are (relative to the repository).
-EPISODES_DIR = Path("data/episodes")
-RECORDINGS_DIR = Path("data/recordings")
-BASE_CHECKPOINT = Path("data/checkpoints/picktoplace.pt")
+EPISODES_DIR = shipped_data() / "episodes"
+RECORDINGS_DIR = shipped_data() / "recordings"
+BASE_CHECKPOINT = shipped_data() / "checkpoints" / "picktoplace.pt"
 ACTION_SOURCES = ("tracked", "ground_truth")
 
 

@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..dataset import OBSERVATION_SIZE, Observation
+from ..io import shipped_data
 from ..world import ClothWorld, ScriptedDemonstrator, SeeingDemonstrator
 
 if TYPE_CHECKING:  # the policy module imports torch; methods import it only for learned methods
@@ -45,8 +46,8 @@ METHOD_LABELS = {"human": "Human", "picktoplace": "PickToPlace", "pickplace": "P
                  "human_pick": "Human pick + PickToPlace place", "oracle": "Privileged planner"}
 #: Learned method -> the checkpoint architecture it loads.
 LEARNED_METHODS = {"picktoplace": "picktoplace", "pickplace": "pickplace", "human_pick": "picktoplace"}
-#: Where the shipped checkpoints live, relative to the repository root.
-CHECKPOINT_DIR = Path("data/checkpoints")
+#: Where the shipped checkpoints live (`handfold.io.shipped_data`: found from the package, not the working folder).
+CHECKPOINT_DIR = shipped_data() / "checkpoints"
 
 
 def check_method(method: str) -> str:
