@@ -437,7 +437,6 @@ class VideoStream:
         finally:
             halt_once()
 
-
     def _short(self, count: int) -> None:
         """A plain video that decoded to fewer frames than its container declares: refuse when it is
         badly short (a file cut off: the rest of the demonstration is missing), note it otherwise

@@ -401,8 +401,8 @@ class Episode:
 
     @staticmethod
     def from_dict(data: dict, where: str = "episode") -> "Episode":
-        """An episode from its JSON, every field checked (a FieldError, a ValueError, names `where`
-        and the field: a hand-edited or truncated file must not reach the dataset builder)."""
+        """An episode from its JSON, every field checked: a FieldError (a ValueError) names `where`
+        and the field, so a hand-edited or damaged file stops before the dataset builder uses it."""
         from .checks import FieldError, json_object
 
         json_object(data, where)

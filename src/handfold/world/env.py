@@ -2,9 +2,10 @@
 
 An action is a pick and a place pixel of the overhead camera, ``[pick_u, pick_v, place_u,
 place_v]``; `action_space` is exactly the pixels that see the table (`legal_pixel_box`), so
-`action_space.sample()` is always a legal action. The grasp width follows the paper's heuristic by default (wide near the mask edge or
-when placing onto the cloth, a top-layer pinch otherwise). Observations are the camera's depth
-(metres), IR and RGB images; `info` carries the paper's metrics, per step and best-so-far.
+`action_space.sample()` is always a legal action. The grasp width follows the paper's heuristic
+by default (wide near the mask edge or when placing onto the cloth, a top-layer pinch otherwise).
+Observations are the camera's depth (metres), IR and RGB images; `info` carries the paper's
+metrics, per step and best-so-far.
 """
 
 from __future__ import annotations
