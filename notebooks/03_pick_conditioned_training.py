@@ -71,15 +71,13 @@ shipped_checkpoint = "../data/checkpoints/picktoplace.pt"  # shown next to this 
 seed = 0
 
 # %%
-import glob
-import json
 from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
 import torch
 
-from handfold.dataset import AugmentConfig, DatasetConfig, build_dataset, gaussian_heatmap, load_dataset
+from handfold.dataset import AugmentConfig, DatasetConfig, gaussian_heatmap, load_or_build_dataset
 from handfold.io import write_json_atomic
 from handfold.models import ModelConfig, PickToPlace, count_parameters, load_checkpoint
 from handfold.policy import Policy
@@ -88,11 +86,9 @@ from handfold.training import TrainConfig, read_training_log, run_paths, train
 out = Path(output_dir)
 out.mkdir(parents=True, exist_ok=True)
 target = Path(dataset_dir) if dataset_dir else out / "dataset"
-if not (target / "manifest.json").exists():
-    files = sorted(glob.glob(episodes))[:max_episodes]
-    config = DatasetConfig(validation=validation, augment=AugmentConfig(factor=augment_factor))
-    build_dataset(files, target, config, overwrite=True, progress=True)
-data = load_dataset(target)
+data = load_or_build_dataset(target, episodes, DatasetConfig(validation=validation,
+                                                             augment=AugmentConfig(factor=augment_factor)),
+                             max_episodes=max_episodes)
 print("dataset:", target, {s: len(data[s]["pick"]) for s in ("train", "validation")})
 
 # %% [markdown]

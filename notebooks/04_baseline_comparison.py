@@ -69,9 +69,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 from IPython.display import Markdown, display
 
-from handfold.evaluation import (METHOD_LABELS, PAPER_RESULTS, SMOOTH_SEED, TASK_LABELS, evaluate_protocol,
-                                 format_smoothing, format_table, initial_state, load_policy, protocol_document,
-                                 resolve_checkpoint, smoothing_rows, table_rows)
+from handfold.evaluation import (METHOD_LABELS, PAPER_RESULTS, SMOOTH_SEED, TASK_LABELS, compare_learned,
+                                 evaluate_protocol, format_smoothing, format_table, initial_state, load_policy,
+                                 protocol_document, resolve_checkpoint, smoothing_rows, table_rows)
 from handfold.evaluation import figures
 from handfold.io import write_json_atomic
 from handfold.models import CheckpointError
@@ -313,16 +313,12 @@ else:
 # hash is warned about.
 
 # %%
-import glob
-
-from handfold.dataset import DatasetConfig, build_dataset, load_dataset
+from handfold.dataset import load_or_build_dataset
 from handfold.evaluation import WITHIN_PX, format_place_rows, place_given_pick, place_rows
 place_summary = None
 if "picktoplace" in checkpoints_used:
     target = Path(dataset_dir) if dataset_dir else out / "dataset"
-    if not (target / "manifest.json").exists():
-        build_dataset(sorted(glob.glob(diagnostic_episodes)), target, DatasetConfig(), overwrite=True, progress=True)
-    counts = load_dataset(target).manifest["counts"]
+    counts = load_or_build_dataset(target, diagnostic_episodes).manifest["counts"]
     print(f"dataset {target}: {counts['train']['actions']} training and {counts['validation']['actions']} "
           "held-out actions (the shipped checkpoint was trained on notebook 02's default build)")
     place_results = place_given_pick(checkpoints_used["picktoplace"], target, limit=diagnostic_actions,
@@ -409,21 +405,8 @@ else:
 # and 5 / 10 demonstrations; they take a training run each, so they are not run here.
 
 # %%
-def verdict(task):
-    by_method = results.get(task, {})
-    if not {"picktoplace", "pickplace"} <= set(by_method):
-        return f"{task}: needs both learned methods"
-    ours, base = by_method["picktoplace"], by_method["pickplace"]
-    (lo_o, hi_o), (lo_b, hi_b) = ours.success_interval, base.success_interval
-    relation = ("above, with intervals that do not overlap" if lo_o > hi_b else
-                "below, with intervals that do not overlap" if hi_o < lo_b else
-                "not separable from it at this number of episodes (the intervals overlap)")
-    return (f"{TASK_LABELS[task]}: PickToPlace {ours.successes}/{len(ours.records)} [{lo_o:.2f}, {hi_o:.2f}] vs "
-            f"Pick+Place {base.successes}/{len(base.records)} [{lo_b:.2f}, {hi_b:.2f}]: {relation}; "
-            f"IoU {ours.iou_mean:.3f} vs {base.iou_mean:.3f}")
-
 for task in results:
-    print(verdict(task))
+    print(compare_learned(results[task], TASK_LABELS[task]))
 
 # %%
 summary = protocol_document(results, {
@@ -435,6 +418,6 @@ summary = protocol_document(results, {
     "human_pick_phases": None if human_pick is None else human_pick_rows(human_pick),
     "place_given_pick": place_summary,
     "demonstrations_curve": None if curve is None else {"path": str(curve_path), "points": curve["points"]},
-    "verdicts": {task: verdict(task) for task in results}})
+    "verdicts": {task: compare_learned(results[task], TASK_LABELS[task]) for task in results}})
 write_json_atomic(out / "04_baseline_comparison.json", summary)
 print("wrote", out / "04_baseline_comparison.json")

@@ -51,8 +51,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from handfold.io import write_json_atomic
-from handfold.robot import (Calibration, SimulatedArm, SimulatedCamera, UnsafePlanError, calibration_targets,
-                            dry_run, exact_pixel_to_robot, execute_plan, fit_calibration, path_clearance,
+from handfold.robot import (Calibration, SimulatedArm, SimulatedCamera, UnsafePlanError, calibration_error_mm,
+                            calibration_targets, dry_run, execute_plan, fit_calibration, path_clearance,
                             plan_pick_and_place, run_policy, simulate_clicks)
 from handfold.world import NARROW_GRASP, WIDE_GRASP, ClothWorld, crumpled, episode_success
 
@@ -88,11 +88,7 @@ calibration = fit_calibration(clicks, targets)
 calibration_path = calibration.save(out / "05_calibration.json")
 assert np.array_equal(Calibration.load(calibration_path).matrix, calibration.matrix)
 
-exact = exact_pixel_to_robot(world.camera, arm.pose)
-s = np.linspace(-world.config.table.half, world.config.table.half, 41)
-table_uv = world.camera.table_to_pixel(np.stack([g.ravel() for g in np.meshgrid(s, s)], axis=1))
-truth = np.concatenate([table_uv, np.ones((len(table_uv), 1))], axis=1) @ exact.T
-map_error = 1000 * np.linalg.norm(calibration.pixel_to_robot(table_uv) - truth, axis=1)
+map_error = calibration_error_mm(calibration, world.camera, arm.pose)  # at 41 x 41 points over the table
 print(f"{len(clicks)} correspondences, {calibration.mm_per_pixel:.2f} mm per pixel, "
       f"table at z = {calibration.table_z:+.3f} m")
 print("residuals (mm):", np.round(calibration.residuals_mm, 2))

@@ -2,6 +2,7 @@
 
 import json
 from dataclasses import replace
+from pathlib import Path
 import subprocess
 import sys
 
@@ -426,3 +427,18 @@ def test_visuals_draw_headless():
     assert sample_grid([depth] * 2, [mask] * 2, [(30, 34)] * 2, [(20, 20)] * 2, ["a", "b"]) is not None
     assert augmentation_before_after(depth, mask, (30, 34), (20, 20), samples[1:]) is not None
     assert heatmap_panel(depth, mask, (30, 34), (20, 20), negative_pick=(25, 30)) is not None
+
+
+def test_load_or_build_builds_once_then_loads_what_is_there(tmp_path):
+    from handfold.dataset import DatasetError, load_or_build_dataset
+
+    episodes = str(Path(__file__).resolve().parents[1] / "data" / "episodes" / "episode_00[01].json")
+    config = DatasetConfig(validation=1, augment=AugmentConfig(factor=2))
+    built = load_or_build_dataset(tmp_path / "ds", episodes, config, progress=False)
+    assert [e["name"] for e in built.manifest["episodes"]] == ["episode_000", "episode_001"]
+    stamp = (tmp_path / "ds" / "manifest.json").stat().st_mtime_ns
+    again = load_or_build_dataset(tmp_path / "ds", "no/such/*.json", DatasetConfig(), progress=False)
+    assert again.manifest["content_sha256"] == built.manifest["content_sha256"]
+    assert (tmp_path / "ds" / "manifest.json").stat().st_mtime_ns == stamp
+    with pytest.raises(DatasetError, match="no episode files match"):
+        load_or_build_dataset(tmp_path / "other", "no/such/*.json", progress=False)

@@ -183,6 +183,21 @@ def _evaluation(method, successes_per_config):
     return Evaluation(method, "full", records, runs=5, configurations=(0, 1, 2))
 
 
+def test_the_learned_methods_are_compared_by_their_intervals():
+    from handfold.evaluation import compare_learned
+
+    apart = compare_learned({"picktoplace": _evaluation("picktoplace", [5, 5, 4]),
+                             "pickplace": _evaluation("pickplace", [0, 1, 0])}, "Full task")
+    assert apart.startswith("Full task: PickToPlace 14/15") and "above, with intervals that do not overlap" in apart
+    close = compare_learned({"picktoplace": _evaluation("picktoplace", [2, 1, 1]),
+                             "pickplace": _evaluation("pickplace", [1, 1, 0])})
+    assert "PickToPlace 4/15" in close and "Pick+Place 2/15" in close and "not separable" in close
+    below = compare_learned({"picktoplace": _evaluation("picktoplace", [0, 0, 0]),
+                             "pickplace": _evaluation("pickplace", [5, 5, 5])})
+    assert "below, with intervals that do not overlap" in below
+    assert "needs both" in compare_learned({"picktoplace": _evaluation("picktoplace", [1, 1, 1])})
+
+
 def test_success_counting_and_table_rows():
     ours = _evaluation("picktoplace", [5, 4, 4])
     base = _evaluation("pickplace", [2, 0, 0])

@@ -12,7 +12,8 @@ import pytest
 from handfold.cli import main
 from handfold.robot import (DESCEND, GRIPPER, MOVE, Calibration, CalibrationError, ContactError, PrimitiveConfig,
                             Robot, SimulatedArm, SimulatedCamera, TablePose, UnsafePlanError, Workspace,
-                            calibration_targets, check_plan, choose_grasp_width, default_workspace, dry_run,
+                            calibration_error_mm, calibration_targets, check_plan, choose_grasp_width,
+                            default_workspace, dry_run,
                             exact_pixel_to_robot, execute_plan, fit_calibration, grasp_yaw, path_clearance,
                             plan_pick_and_place, run_policy, simulate_clicks)
 from handfold.world import NARROW_GRASP, WIDE_GRASP, ClothWorld, TableConfig, cloth_mask
@@ -36,9 +37,8 @@ def test_calibration_recovers_the_known_affine_within_1_mm_from_1_px_noise(seed)
     targets = calibration_targets(POSE, TABLE, grid=5)
     clicks = simulate_clicks(camera, POSE, targets, noise_px=1.0, seed=seed)
     calibration = fit_calibration(clicks, targets)
-    pixels = _table_pixels(camera)
-    truth = np.concatenate([pixels, np.ones((len(pixels), 1))], axis=1) @ exact_pixel_to_robot(camera, POSE).T
-    error_mm = 1000 * np.linalg.norm(calibration.pixel_to_robot(pixels) - truth, axis=1)
+    error_mm = calibration_error_mm(calibration, camera, POSE, n=21)
+    assert error_mm.shape == (21 * 21,)
     assert np.sqrt(np.mean(error_mm ** 2)) < 1.0  # over the whole table
     assert error_mm.max() < 2.5
     assert calibration.table_z == pytest.approx(POSE.z)

@@ -535,3 +535,23 @@ def load_dataset(path: str | Path, verify: bool = True) -> StoredDataset:
     if verify and content_hash(splits) != manifest["content_sha256"]:
         raise DatasetError(f"the arrays of {path} do not match the manifest's content hash")
     return StoredDataset(path, manifest, splits)
+
+
+def load_or_build_dataset(path: str | Path, episodes: str | Sequence[str | Path], config: DatasetConfig | None = None,
+                          max_episodes: int | None = None, progress: bool = True) -> StoredDataset:
+    """The dataset at `path`, built there first when it holds none: from `episodes` (a glob such
+    as "data/episodes/*.json", or a list of files; the first `max_episodes` by name), with `config`.
+
+    What a notebook does that may run without the one before it (notebook 03 or 04 without 02).
+    An existing dataset is loaded as it is, whatever `config` says: its manifest records how it
+    was built.
+    """
+    import glob
+
+    path = Path(path)
+    if not (path / MANIFEST).is_file():
+        files = sorted(glob.glob(episodes)) if isinstance(episodes, str) else sorted(str(p) for p in episodes)
+        if not files:
+            raise DatasetError(f"no dataset at {path} and no episode files match {episodes!r} to build one from")
+        build_dataset(files[:max_episodes], path, config, overwrite=True, progress=progress)
+    return load_dataset(path)

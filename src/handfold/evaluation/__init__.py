@@ -24,13 +24,14 @@ from .protocol import (DEFAULT_RUNS, DEFAULT_STEPS, HELDOUT_SEED, SMOOTH_SEED, T
                        Evaluation, StepRecord, check_task, episode_seed, episode_specs, evaluate, evaluate_protocol,
                        initial_state, load_evaluation, load_protocol, protocol_document, run_episode, run_episodes,
                        save_evaluation, save_protocol, summarize, task_configurations)
-from .tables import (PAPER_RESULTS, format_smoothing, format_table, smoothing_rows, table_rows,
+from .tables import (PAPER_RESULTS, compare_learned, format_smoothing, format_table, smoothing_rows, table_rows,
                      wilson_interval)
 
 __all__ = [
     "CHECKPOINT_DIR", "DEFAULT_RUNS", "DEFAULT_STEPS", "EpisodeRecord", "EpisodeSpec", "Evaluation", "HumanPickActor",
     "LEARNED_METHODS", "METHODS", "METHOD_LABELS", "PAPER_METHODS", "PAPER_RESULTS", "PHASES", "RandomPolicy",
-    "HELDOUT_SEED", "SMOOTH_SEED", "StepRecord", "TASKS", "TASK_LABELS", "WITHIN_PX", "action_phases", "check_method", "check_task",
+    "HELDOUT_SEED", "SMOOTH_SEED", "StepRecord", "TASKS", "TASK_LABELS", "WITHIN_PX", "action_phases", "check_method",
+    "check_task", "compare_learned",
     "default_checkpoint", "episode_seed", "episode_specs", "evaluate", "evaluate_protocol", "format_human_pick_rows",
     "format_place_rows", "format_smoothing", "format_table", "human_pick_rows", "initial_state", "load_evaluation",
     "load_policy", "load_protocol", "make_actor", "place_given_pick", "place_rows", "protocol_document",

@@ -174,3 +174,20 @@ def format_smoothing(rows: Sequence[dict]) -> str:
                                          f"{r['reached']}/{r['episodes']}",
                                          _count(r["median_actions_to_reach"])]) + " |")
     return "\n".join(lines)
+
+
+def compare_learned(evaluations: Mapping[str, object], label: str = "") -> str:
+    """One sentence on one task: PickToPlace against Pick+Place, successes with their 95% Wilson
+    intervals and whether those intervals separate the two (the only claim the counts support), and
+    the mean IoUs. `evaluations`: method -> Evaluation of that task; `label` names the task."""
+    prefix = f"{label}: " if label else ""
+    if not {"picktoplace", "pickplace"} <= set(evaluations):
+        return f"{prefix}needs both learned methods (picktoplace and pickplace)"
+    ours, base = evaluations["picktoplace"], evaluations["pickplace"]
+    (lo_o, hi_o), (lo_b, hi_b) = ours.success_interval, base.success_interval
+    relation = ("above, with intervals that do not overlap" if lo_o > hi_b else
+                "below, with intervals that do not overlap" if hi_o < lo_b else
+                "not separable from it at this number of episodes (the intervals overlap)")
+    return (f"{prefix}PickToPlace {ours.successes}/{len(ours.records)} [{lo_o:.2f}, {hi_o:.2f}] vs "
+            f"Pick+Place {base.successes}/{len(base.records)} [{lo_b:.2f}, {hi_b:.2f}]: {relation}; "
+            f"IoU {ours.iou_mean:.3f} vs {base.iou_mean:.3f}")

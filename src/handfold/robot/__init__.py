@@ -11,8 +11,8 @@ No torch is needed here. The pieces, one job each:
 - `loop`: `run_policy`, the closed loop a user runs, and `path_clearance`, `choose_grasp_width`.
 """
 
-from .arm import (ContactError, Robot, SimulatedArm, SimulatedCamera, TablePose, calibration_targets,
-                  default_workspace, exact_pixel_to_robot, execute_plan, simulate_clicks)
+from .arm import (ContactError, Robot, SimulatedArm, SimulatedCamera, TablePose, calibration_error_mm,
+                  calibration_targets, default_workspace, exact_pixel_to_robot, execute_plan, simulate_clicks)
 from .calibration import Calibration, CalibrationError, fit_calibration
 from .loop import CameraSource, PolicyStep, RobotEpisode, choose_grasp_width, path_clearance, run_policy
 from .primitive import (DESCEND, GRIPPER, MOVE, Plan, PrimitiveConfig, UnsafePlanError, Waypoint, Workspace,
@@ -21,7 +21,7 @@ from .primitive import (DESCEND, GRIPPER, MOVE, Plan, PrimitiveConfig, UnsafePla
 __all__ = [
     "Calibration", "CalibrationError", "CameraSource", "ContactError", "DESCEND", "GRIPPER", "MOVE", "Plan",
     "PolicyStep", "PrimitiveConfig", "Robot", "RobotEpisode", "SimulatedArm", "SimulatedCamera", "TablePose",
-    "UnsafePlanError", "Waypoint", "Workspace", "calibration_targets", "check_plan", "choose_grasp_width",
+    "UnsafePlanError", "Waypoint", "Workspace", "calibration_error_mm", "calibration_targets", "check_plan", "choose_grasp_width",
     "default_workspace", "dry_run", "exact_pixel_to_robot", "execute_plan", "fit_calibration", "grasp_yaw",
     "path_clearance", "plan_pick_and_place", "run_policy", "simulate_clicks",
 ]

@@ -163,6 +163,16 @@ def exact_pixel_to_robot(camera: Camera, pose: TablePose) -> np.ndarray:
     return np.stack([xy[1] - xy[0], xy[2] - xy[0], xy[0]], axis=1)
 
 
+def calibration_error_mm(calibration, camera: Camera, pose: TablePose, n: int = 41) -> np.ndarray:
+    """How far a fitted calibration maps table pixels from where they truly are: millimetres, at an
+    n x n grid of points over the whole table (only a simulated set-up knows the truth to compare with)."""
+    half = camera.table.half
+    s = np.linspace(-half, half, n)
+    pixels = camera.table_to_pixel(np.stack([g.ravel() for g in np.meshgrid(s, s)], axis=1))
+    truth = np.concatenate([pixels, np.ones((len(pixels), 1))], axis=1) @ exact_pixel_to_robot(camera, pose).T
+    return 1000 * np.linalg.norm(calibration.pixel_to_robot(pixels) - truth, axis=1)
+
+
 class SimulatedArm:
     """A robot arm with a parallel gripper over a `ClothWorld`, implementing `Robot`.
 
