@@ -294,11 +294,11 @@ def test_train_refuses_an_out_whose_summary_would_replace_the_checkpoint(tiny_da
     assert sorted(p.name for p in tmp_path.iterdir()) == ["model.json"]
 
 
-def test_train_refuses_an_out_inside_the_dataset_files(tiny_dataset, tmp_path, capsys):
+def test_train_refuses_an_out_whose_summary_would_replace_the_dataset_manifest(tiny_dataset, tmp_path, capsys):
     copy = tmp_path / "dataset"
     shutil.copytree(tiny_dataset, copy)
     before = _digest(copy)
-    _refused(["train", "--data", copy, "--out", copy / "train.npz", "--steps", "1"], capsys)
+    _refused(["train", "--data", copy, "--out", copy / "manifest.pt", "--steps", "1"], capsys, "input", "manifest.json")
     assert _digest(copy) == before
 
 
@@ -328,6 +328,23 @@ def test_track_refuses_to_overwrite_a_file_that_is_not_an_episode(video, tmp_pat
     notes = tmp_path / "notes.json"
     notes.write_text('{"todo": "everything"}')
     _refused(["track", video, "--out", notes], capsys, "not a handfold episode")
+    assert notes.read_text() == '{"todo": "everything"}'
+
+
+def test_evaluate_refuses_to_write_its_json_over_the_checkpoint(tmp_path, capsys):
+    checkpoint = tmp_path / "mine.pt"
+    shutil.copy(ROOT / "data" / "checkpoints" / "picktoplace.pt", checkpoint)
+    before = _digest(checkpoint)
+    _refused(["evaluate", "--method", "picktoplace", "--checkpoint", checkpoint, "--json", checkpoint], capsys, "input")
+    _refused(["evaluate", "--method", "random", "--json", ROOT / "data" / "checkpoints" / "pickplace.pt"], capsys,
+             "input")
+    assert _digest(checkpoint) == before
+
+
+def test_calibrate_refuses_to_overwrite_a_file_that_is_not_a_calibration(tmp_path, capsys):
+    notes = tmp_path / "notes.json"
+    notes.write_text('{"todo": "everything"}')
+    _refused(["calibrate", "--out", notes], capsys, "not a handfold calibration")
     assert notes.read_text() == '{"todo": "everything"}'
 
 
@@ -405,10 +422,16 @@ def cut_video(tmp_path_factory):
     return cut
 
 
-def test_a_video_cut_short_is_refused_unless_asked_for(cut_video, tmp_path, capsys):
+def test_a_video_cut_short_is_refused_unless_asked_for(cut_video, tmp_path, capsys, monkeypatch):
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     out = tmp_path / "episode.json"
-    _refused(["track", cut_video, "--out", out], capsys, "cut short", "--allow-truncated")
+    err = _refused(["track", cut_video, "--out", out], capsys, "cut short", "--allow-truncated", "kept in")
     assert not out.exists()
+    kept = list(tmp_path.glob("handfold-track-*.json"))
+    assert len(kept) == 1 and kept[0].name in err  # the tracking done is not lost
+    assert json.loads(kept[0].read_text())["format"] == "handfold-episode"
     assert main(["track", str(cut_video), "--out", str(out), "--allow-truncated"]) == 0
     episode = json.loads(out.read_text())
     declared = json.loads((RECORDING / "recording.json").read_text())["frames"]
@@ -455,6 +478,18 @@ def test_setup_rebuilds_an_environment_made_by_another_python(tmp_path):
     result = _setup({"PYTHON": str(_fake_python(tmp_path, "cpython 3.12"))}, tmp_path)
     assert "made by cpython 3.13" in result.stdout and "rebuilding" in result.stdout
     assert not (tmp_path / "venv" / "marker").exists()
+
+
+def test_setup_keeps_a_supported_environment_when_no_python_is_named(tmp_path):
+    venv = tmp_path / "venv"
+    (venv / "bin").mkdir(parents=True)
+    shutil.copy(_fake_python(tmp_path, "cpython 3.11"), venv / "bin" / "python")
+    # the stand-in answers every question with its version, so that is the stamp's hash as well
+    (venv / ".handfold-installed").write_text("cpython 3.11 cpython 3.11\n")
+    (venv / "marker").write_text("installed earlier")
+    result = _setup({}, tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert (venv / "marker").exists() and "rebuilding" not in result.stdout and "installing" not in result.stdout
 
 
 def test_pyproject_says_which_pythons_the_pins_install_on():

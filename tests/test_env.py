@@ -106,3 +106,16 @@ def test_sampled_actions_are_all_legal_for_500_steps():
         if terminated or truncated:
             obs, _ = env.reset()
     env.close()
+
+
+def test_a_turned_camera_warns_that_its_action_space_is_only_a_bounding_box():
+    from dataclasses import replace
+
+    from handfold.world import WorldConfig
+
+    config = WorldConfig()
+    turned = replace(config, camera=replace(config.camera, yaw=0.3))
+    with pytest.warns(UserWarning, match="box around the table's image"):
+        env = ClothFoldEnv(initial_state="smooth", config=turned)
+    straight = ClothFoldEnv(initial_state="smooth")
+    assert np.all(env.action_space.low <= straight.action_space.low + 1e-3)  # the bounding box holds the table

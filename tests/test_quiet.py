@@ -39,6 +39,7 @@ def test_the_filter_drops_library_noise_and_keeps_everything_else():
     assert result.stdout == b"stdout is untouched\n"
     assert result.stderr == (b"\rtracking:  10%|#         | 10/100\rtracking: 100%|##########| 100/100\n"
                              b"warning: action 4 has no still frame after it\n"
+                             b"E0000 00:00:17.5  12 gl_context.cc:40] from a child\n"
                              b"the child has something to say\n"
                              b"Traceback (most recent call last):\n  a real error\n")
 
@@ -65,11 +66,38 @@ def test_the_filter_returns_at_once_while_a_child_holds_its_pipe():
     assert result.stderr == b"the parent's line\na late line from the child\n"
 
 
+CRASH = r'''
+import os
+from handfold.quiet import library_noise_filtered
+with library_noise_filtered():
+    os.write(2, b"W0000 00:00:17.5  12 calculator.cc:10] noise\n")
+    os.write(2, b"F0000 00:00:17.5  12 graph.cc:99] Check failed: the last words\n")
+    os.write(2, b"a line without its newline")
+    os.abort()
+'''
+
+
+def test_what_a_crashing_command_wrote_last_still_shows():
+    result = subprocess.run([sys.executable, "-c", CRASH], capture_output=True, timeout=60)
+    assert result.returncode != 0
+    assert result.stderr.startswith(b"F0000 00:00:17.5  12 graph.cc:99] Check failed: the last words\n"
+                                    b"a line without its newline"), result.stderr
+
+
+def test_the_end_mark_is_found_after_a_line_without_newline():
+    code = ("import os, time\nfrom handfold.quiet import library_noise_filtered\nt = time.time()\n"
+            "with library_noise_filtered():\n    os.write(2, b'error: something went wrong')\n"
+            "print(f'{time.time() - t:.2f}')")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=60)
+    assert result.stderr == b"error: something went wrong" and float(result.stdout) < 1.0
+
+
 def test_progress_bars_are_sparse_when_stderr_is_not_a_terminal():
-    code = ("from handfold.quiet import sparse_progress_when_piped; import os; "
-            "print(sparse_progress_when_piped(), os.environ.get('TQDM_MININTERVAL'))")
+    code = ("from handfold.quiet import restore_environment, sparse_progress_when_piped; import os; "
+            "changed = sparse_progress_when_piped(); print(os.environ.get('TQDM_MININTERVAL')); "
+            "restore_environment(changed); print(os.environ.get('TQDM_MININTERVAL'))")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
-    assert result.stdout.split() == ["True", "30.0"]
+    assert result.stdout.split() == ["30.0", "None"]
     updates = subprocess.run(
         [sys.executable, "-c", "from handfold.quiet import sparse_progress_when_piped; sparse_progress_when_piped(); "
                                "import time; from tqdm import tqdm\nfor _ in tqdm(range(40)): time.sleep(0.05)"],

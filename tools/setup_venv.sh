@@ -2,12 +2,14 @@
 # Make (or bring up to date) the virtual environment the course runs in, with a Python the pinned
 # stack installs on. Called by `make setup`; safe to re-run.
 #
-#   PYTHON   the interpreter to use (default: python3.12, then python3.11, then python3 if it is one)
+#   PYTHON   the interpreter to use (default: the one that made an existing, supported .venv; else
+#            the first of python3, python3.12, python3.11 that is CPython 3.11 or 3.12)
 #   VENV     the environment's folder (default .venv)
 #
-# The pins (requirements.txt) install on CPython 3.11 and 3.12 on Linux x86_64, macOS and Windows
-# x86_64: mediapipe 0.10.21 has wheels up to cp312 and none for Linux aarch64, scipy 1.17.1 none for
-# 3.10, numpy 1.26.4 none for 3.13. Anything else is refused here, before pip starts.
+# The pins (requirements.txt) have wheels for CPython 3.11 and 3.12 on Linux x86_64 and macOS (this
+# script is bash: on Windows, make the environment by hand): mediapipe 0.10.21 has wheels up to cp312
+# and none for Linux aarch64, scipy 1.17.1 none for 3.10, numpy 1.26.4 none for 3.13. Anything else
+# is refused here, before pip starts.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 VENV=${VENV:-.venv}
@@ -33,9 +35,11 @@ if [ -n "${PYTHON:-}" ]; then
     exit 1
   fi
   py=$PYTHON
+elif [ -x "$VENV/bin/python" ] && supported "$VENV/bin/python"; then
+  py="$VENV/bin/python"  # keep the environment there is: no rebuild, no download
 else
   py=
-  for candidate in python3.12 python3.11 python3; do
+  for candidate in python3 python3.12 python3.11; do
     if command -v "$candidate" >/dev/null 2>&1 && supported "$candidate"; then
       py=$candidate
       break
@@ -67,7 +71,7 @@ elif [ -e "$VENV" ]; then
 fi
 
 echo "setup: installing the pinned stack into $VENV with $py ($wanted); a few minutes the first time"
-"$py" -m venv "$VENV"
+[ -x "$VENV/bin/python" ] || "$py" -m venv "$VENV"
 PY="$VENV/bin/python"
 "$PY" -m pip install -q --upgrade pip
 "$PY" -m pip install -q -r requirements.txt

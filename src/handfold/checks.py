@@ -40,22 +40,30 @@ def number(value: Any, where: str, *, integer: bool = False, minimum: float | No
     """
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         kind = "null" if value is None else type(value).__name__
-        raise FieldError(f"{where} must be {'an integer' if integer else 'a number'}, got {kind} {value!r}")
-    if not math.isfinite(value):
-        raise FieldError(f"{where} must be finite, got {value!r}")
+        raise FieldError(f"{where} must be {'an integer' if integer else 'a number'}, got {kind} {_show(value)}")
+    if isinstance(value, float) and not math.isfinite(value):
+        raise FieldError(f"{where} must be finite, got {_show(value)}")
     if integer:
         if value != int(value):
-            raise FieldError(f"{where} must be an integer, got {value!r}")
+            raise FieldError(f"{where} must be an integer, got {_show(value)}")
         value = int(value)
     else:
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:  # an integer with hundreds of digits
+            raise FieldError(f"{where} is out of range: {str(value)[:20]}... ({len(str(value))} digits)") from None
     if minimum is not None and value < minimum:
-        raise FieldError(f"{where} must be >= {minimum}, got {value!r}")
+        raise FieldError(f"{where} must be >= {minimum}, got {_show(value)}")
     if maximum is not None and value > maximum:
-        raise FieldError(f"{where} must be <= {maximum}, got {value!r}")
+        raise FieldError(f"{where} must be <= {maximum}, got {_show(value)}")
     if above is not None and value <= above:
-        raise FieldError(f"{where} must be > {above}, got {value!r}")
+        raise FieldError(f"{where} must be > {above}, got {_show(value)}")
     return value
+
+
+def _show(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else f"{text[:20]}... ({len(text)} characters)"
 
 
 def json_object(data: Any, where: str) -> dict:
@@ -95,6 +103,8 @@ def option(kind: type = float, minimum: float | None = None, maximum: float | No
     argparse names the option in its message (`argument --grasp: invalid value: ...`) and exits 2.
     """
     def parse(text: str) -> int | float:
+        if len(text) > 40:  # no option of handfold's takes a number that long
+            raise argparse.ArgumentTypeError(f"{text[:20]}... ({len(text)} characters) is out of range")
         try:
             value = int(text) if kind is int else float(text)
         except ValueError:

@@ -192,7 +192,8 @@ def _track(args: argparse.Namespace) -> int:
     import warnings
     from dataclasses import replace
 
-    from .recording import RecordingError
+    from .io import write_json_atomic
+    from .recording import RecordingError, TruncatedVideoError
     from .tracking import TrackerConfig, TrackingError, TrackingWarning, track_recording
 
     path = Path(args.recording)
@@ -203,7 +204,7 @@ def _track(args: argparse.Namespace) -> int:
     inputs = [path / name for name in RECORDING_FILES] if path.is_dir() else [path]
     try:
         distinct_outputs({"episode": out}, inputs)
-        _check_episode_replaceable(out)
+        _check_replaceable(out, "handfold-episode", "a handfold episode")
         output_file(out, "the episode")
     except (ValueError, OSError) as err:
         return _refuse("track", err)
@@ -215,26 +216,32 @@ def _track(args: argparse.Namespace) -> int:
             warnings.simplefilter("ignore", TrackingWarning)  # they are in the episode and printed below
             episode, _ = track_recording(path, config, progress=True, max_frames=args.max_frames,
                                          allow_truncated=args.allow_truncated)
+    except TruncatedVideoError as err:  # refused, but what was tracked is kept
+        kept = write_json_atomic(Path(tempfile.gettempdir()) / f"handfold-track-{os.getpid()}.json",
+                                 err.result.to_dict())
+        return _refuse("track", f"{err}; the episode of the frames there are is kept in {kept}")
     except (RecordingError, TrackingError, ValueError) as err:
         return _refuse("track", err)
     rc = _save_or_keep("track", out, episode.save, episode.to_dict())
     for note in episode.warnings:
         print(f"warning: {note}", file=sys.stderr)
-    print(json.dumps({"episode": str(out), "steps": len(episode.steps),
-                      "complete_steps": len(episode.complete_steps()), "warnings": len(episode.warnings)}))
+    if rc == 0:
+        print(json.dumps({"episode": str(out), "steps": len(episode.steps),
+                          "complete_steps": len(episode.complete_steps()), "warnings": len(episode.warnings)}))
     return rc
 
 
-def _check_episode_replaceable(out: Path) -> None:
-    """Refuse to overwrite an existing file that is not a handfold episode (someone's notes.json)."""
+def _check_replaceable(out: Path, file_format: str, what: str) -> None:
+    """Refuse to overwrite an existing file that is not one this command writes (its JSON "format"
+    is not `file_format`): someone's notes.json, a checkpoint."""
     if not out.is_file():
         return
     try:
         data = json.loads(out.read_text())
     except (OSError, ValueError):
         data = None
-    if not isinstance(data, dict) or data.get("format") != "handfold-episode":
-        raise FileExistsError(f"{out} exists and is not a handfold episode; refusing to overwrite it "
+    if not isinstance(data, dict) or data.get("format") != file_format:
+        raise FileExistsError(f"{out} exists and is not {what}; refusing to overwrite it "
                               "(delete it or choose another --out)")
 
 
@@ -300,6 +307,11 @@ def _evaluate(args: argparse.Namespace) -> int:
     if (problem := _unwritable(args.json, "--json")) is not None:
         return _refuse("evaluate", problem)
     try:
+        checkpoints = [args.checkpoint] if args.checkpoint else sorted((shipped_data() / "checkpoints").glob("*"))
+        distinct_outputs({"--json": args.json} if args.json else {}, checkpoints)
+    except ValueError as err:
+        return _refuse("evaluate", err)
+    try:
         evaluation = evaluate(args.method, args.task, runs=args.runs, configurations=args.configurations,
                               steps=args.steps, seed=args.seed, checkpoint=args.checkpoint, workers=args.workers)
     except (CheckpointError, ValueError, OSError) as err:
@@ -323,8 +335,14 @@ def _calibrate(args: argparse.Namespace) -> int:
     from .robot import CalibrationError, SimulatedArm
     from .world import ClothWorld
 
+    from .robot.calibration import CALIBRATION_FORMAT
+
     if (problem := _unwritable(args.out, "--out")) is not None:
         return _refuse("calibrate", problem)
+    try:
+        _check_replaceable(Path(args.out), CALIBRATION_FORMAT, "a handfold calibration")
+    except OSError as err:
+        return _refuse("calibrate", err)
     world = ClothWorld(seed=args.seed)
     try:
         calibration = _simulated_calibration(world, SimulatedArm(world), args.noise, args.seed, args.grid)
@@ -511,12 +529,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from .quiet import library_noise_filtered, sparse_progress_when_piped
+    from .quiet import library_noise_filtered, restore_environment, sparse_progress_when_piped
 
     args = build_parser().parse_args(argv)
-    sparse_progress_when_piped()  # before any stage imports tqdm
-    with library_noise_filtered():
-        return args.func(args)
+    changed = sparse_progress_when_piped()  # before any stage imports tqdm
+    try:
+        with library_noise_filtered():
+            return args.func(args)
+    finally:
+        restore_environment(changed)
 
 
 if __name__ == "__main__":

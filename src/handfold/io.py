@@ -46,7 +46,9 @@ def shipped_data() -> Path:
     `HANDFOLD_DATA` if set; else the `data/` folder of the project this package runs from (a source
     checkout or an editable install: src/handfold/ sits two levels below it); else `data/` in the
     working directory. Found from the package, not from where a command is started, so that
-    `handfold evaluate` gives the same answer from any folder.
+    `handfold evaluate` gives the same answer from any folder. The modules that default to it
+    (`evaluation.CHECKPOINT_DIR`, the ablations' folders) read it when they are imported: set
+    `HANDFOLD_DATA` before importing handfold.
     """
     env = os.environ.get("HANDFOLD_DATA")
     if env:

@@ -362,12 +362,12 @@ class VideoStream:
     frame count the container states (for progress bars), 0 when it states none.
     """
 
-    def __init__(self, path: str | Path, ahead: int = 16, expected_frames: int | None = None,
-                 allow_short: bool = False) -> None:
+    def __init__(self, path: str | Path, ahead: int = 16, expected_frames: int | None = None) -> None:
         self.path = Path(path)
-        #: what the stream noticed about the file (a few frames fewer than declared), for the caller to report
+        #: what the stream noticed about the file (fewer frames than declared), for the caller to report
         self.notes: list[str] = []
-        self.allow_short = allow_short
+        #: set when the stream ends: the video decoded to far fewer frames than declared (see `_short`)
+        self.cut_short = False
         cap = _open_capture(self.path)
         count = cap.get(cv2.CAP_PROP_FRAME_COUNT)
         #: (width, height) the container states
@@ -438,14 +438,12 @@ class VideoStream:
             halt_once()
 
     def _short(self, count: int) -> None:
-        """A plain video that decoded to fewer frames than its container declares: refuse when it is
-        badly short (a file cut off: the rest of the demonstration is missing), note it otherwise
-        (containers that estimate their count from the duration can be off by a frame or two)."""
-        note = f"{self.path} decoded to {count} of the {self._len} frames its container declares"
-        if self._len - count > max(SHORT_FRAMES, SHORT_SHARE * self._len) and not self.allow_short:
-            raise RecordingError(f"{note}: the file is cut short or damaged; pass allow_truncated=True "
-                                 "(handfold track --allow-truncated) to use the frames there are")
-        self.notes.append(note)
+        """A video that decoded to fewer frames than its container declares: noted, and `cut_short`
+        says when it is badly short (a file cut off: the rest of the demonstration is missing; a
+        container that estimates its count from the duration can be off by a frame or two). The
+        stream itself does not raise, so that what was read of it is not lost: its reader decides."""
+        self.notes.append(f"{self.path} decoded to {count} of the {self._len} frames its container declares")
+        self.cut_short = self._len - count > max(SHORT_FRAMES, SHORT_SHARE * self._len)
 
 
 #: A plain video may decode to this many frames (or this share of them) fewer than its container
@@ -454,18 +452,27 @@ SHORT_FRAMES = 2
 SHORT_SHARE = 0.02
 
 
-def stream_video(path: str | Path, allow_short: bool = False) -> VideoStream:
+class TruncatedVideoError(RecordingError):
+    """A video that decoded to far fewer frames than its container declares. `result` holds what
+    was made of the frames there were (the tracker's episode), so that the work is not lost."""
+
+    def __init__(self, message: str, result=None) -> None:
+        super().__init__(message)
+        self.result = result
+
+
+def stream_video(path: str | Path) -> VideoStream:
     """The colour frames of a recording folder (its rgb.mp4) or of a plain video file, streamed.
 
     A folder must hold a valid camera.json whose image size is the video's, and its video must have
     the frame count recording.json states (checked when the stream ends); the depth and IR streams
-    are not read (tracking needs colour only; `open_recording` reads and cross-checks them all). A
-    plain file is checked against the frame count its container declares (see `VideoStream._short`;
-    `allow_short` accepts a file cut short).
+    are not read (tracking needs colour only; `open_recording` reads and cross-checks them all).
+    Without a frame count in recording.json, the video is compared with the count its container
+    declares (`VideoStream.cut_short`, `notes`).
     """
     path = Path(path)
     if not path.is_dir():
-        return VideoStream(path, allow_short=allow_short)
+        return VideoStream(path)
     camera, info = read_metadata(path)
     stream = VideoStream(path / "rgb.mp4", expected_frames=int(info["frames"]) if "frames" in info else None)
     if stream.frame_size != (camera.width, camera.height):

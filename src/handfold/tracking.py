@@ -591,16 +591,16 @@ def track_recording(path: str | Path, config: TrackerConfig | None = None, progr
     """Track a recording folder (or a plain video file): the Episode and the per-frame track.
 
     Only the colour video is read, streamed: frames are decoded on another thread while MediaPipe
-    reads the previous ones. A plain video that decodes to far fewer frames than its container
-    declares (cut off) raises RecordingError unless `allow_truncated`; then, or for a frame or two
-    fewer, the episode's warnings say so.
+    reads the previous ones. A video that decodes to far fewer frames than its container declares
+    (cut off) raises `recording.TruncatedVideoError`, holding the episode of the frames there were,
+    unless `allow_truncated`; then, or for a frame or two fewer, the episode's warnings say so.
     """
-    from .recording import stream_video
+    from .recording import TruncatedVideoError, stream_video
 
     if max_frames is not None and int(max_frames) < 1:
         raise ValueError(f"max_frames must be >= 1, got {max_frames}")
     path = Path(path)
-    stream = stream_video(path, allow_short=allow_truncated)
+    stream = stream_video(path)
     n = len(stream) or max_frames
     if max_frames is not None and n is not None:
         n = min(n, max_frames)
@@ -611,6 +611,9 @@ def track_recording(path: str | Path, config: TrackerConfig | None = None, progr
         frames.close()  # stops the decoding thread when only the first frames were wanted
     episode = extract_episode(track, config, recording=str(path))
     episode.warnings.extend(stream.notes)
+    if stream.cut_short and not allow_truncated:
+        raise TruncatedVideoError(f"{stream.notes[-1]}: the file is cut short or damaged; pass allow_truncated=True "
+                                  "(handfold track --allow-truncated) to use the frames there are", episode)
     return episode, track
 
 

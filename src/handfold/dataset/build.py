@@ -337,7 +337,9 @@ def _check_replaceable(out: Path) -> None:
     if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
         raise DatasetError(f"{out} exists and is not a handfold dataset (no {MANIFEST} of format {FORMAT!r}); "
                            "refusing to replace it")
-    foreign = [name for name in entries if name not in {MANIFEST, *(f"{s}.npz" for s in SPLITS)}]
+    # hidden entries (.DS_Store, .ipynb_checkpoints, an interrupted build's leftovers) are not someone's work
+    foreign = [name for name in entries
+               if name not in {MANIFEST, *(f"{s}.npz" for s in SPLITS)} and not name.startswith(".")]
     if foreign:
         raise DatasetError(f"{out} holds files a dataset does not ({foreign[:5]}); refusing to replace it: "
                            "move them, or choose another --out")

@@ -10,6 +10,7 @@ metrics, per step and best-so-far.
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import gymnasium as gym
@@ -31,8 +32,10 @@ def legal_pixel_box(world: ClothWorld, margin_px: float = 0.01) -> tuple[np.ndar
 
     The world refuses a pick or place off the table, and a cloth above the table only moves a
     pixel's table point towards the camera's centre, so this box is exactly the legal pixels (less
-    `margin_px` for rounding). Needs a camera whose image axes run along the table's edges (yaw a
-    multiple of 90 degrees) and whose centre lies over the table; another camera raises ValueError.
+    `margin_px` for rounding). That holds for a camera whose image axes run along the table's edges
+    (yaw a multiple of 90 degrees) and whose centre lies over the table; for another camera the
+    legal pixels are no box, and this warns and returns the box around the table's image, in which
+    some actions are refused.
     """
     camera = world.camera
     half = world.config.table.half
@@ -41,8 +44,9 @@ def legal_pixel_box(world: ClothWorld, margin_px: float = 0.01) -> tuple[np.ndar
     aligned = np.all(np.isclose(corners, low, atol=1e-6) | np.isclose(corners, high, atol=1e-6))
     centre = camera.pixel_to_table(np.array([camera.config.cx, camera.config.cy]))[:2]
     if not aligned or np.any(np.abs(centre) > half):
-        raise ValueError("ClothFoldEnv needs a camera looking straight down with its image axes along the "
-                         "table's edges (yaw a multiple of 90 degrees) and its centre over the table")
+        warnings.warn("the camera's image axes do not run along the table's edges (or its centre is off the "
+                      "table): the action space is the box around the table's image, and actions in its "
+                      "corners are refused", stacklevel=3)
     h, w = camera.image_size
     low = np.maximum(low + margin_px, 0.0)
     high = np.minimum(high - margin_px, [w - 1, h - 1])
