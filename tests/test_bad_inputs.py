@@ -70,6 +70,7 @@ OPTIONS = [
     (["evaluate", "--method", "random", "--steps", "nan"], "--steps"),
     (["demonstrate", "--seed", "-1"], "--seed"),
     (["demonstrate", "--max-actions", "0"], "--max-actions"),
+    (["demonstrate", "--seed", "9" * 400], "--seed"),
     (["synthesize", "--episodes", "0"], "--episodes"),
     (["synthesize", "--workers", "-2"], "--workers"),
     (["build-dataset", "e.json", "--out", "o", "--augment", "0"], "--augment"),
@@ -84,7 +85,8 @@ OPTIONS = [
 ]
 
 
-@pytest.mark.parametrize("argv, option", OPTIONS, ids=lambda v: " ".join(map(str, v)) if isinstance(v, list) else v)
+@pytest.mark.parametrize("argv, option", OPTIONS,
+                         ids=lambda v: " ".join(str(a)[:24] for a in v) if isinstance(v, list) else v)
 def test_a_bad_number_option_is_refused_naming_it(argv, option, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # nothing may be written, but if it were, not into the repository
     _refused(argv, capsys, option)
@@ -107,6 +109,7 @@ CAMERA_EDITS = [
     ("fx negative", lambda d: {**d, "fx": -600.0}, "fx"),
     ("width 2.5", lambda d: {**d, "width": 2.5}, "width"),
     ("width true", lambda d: {**d, "width": True}, "width"),
+    ("fx of 400 digits", lambda d: {**d, "fx": 10 ** 400}, "fx"),
     ("depth_scale zero", lambda d: {**d, "depth_scale": 0}, "depth_scale"),
     ("workspace_crop of two", lambda d: {**d, "workspace_crop": [1, 2]}, "workspace_crop"),
     ("workspace_crop past the image", lambda d: {**d, "workspace_crop": [600, 0, 343]}, "workspace_crop"),
