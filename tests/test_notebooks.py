@@ -53,8 +53,11 @@ def test_notebook_has_a_parameters_cell(path):
 def test_notebook_runs_headless(path, tmp_path):
     papermill = pytest.importorskip("papermill")
     params = dict(CI_PARAMETERS.get(path.name, {}), output_dir=str(tmp_path))
+    # a cell that never answers (seen twice: an idle kernel and a client still waiting, once in notebook
+    # 01 with these parameters) fails after 15 minutes instead of holding CI for its whole limit
     papermill.execute_notebook(str(path), str(tmp_path / path.name), parameters=params,
-                               kernel_name="python3", cwd=str(path.parent), progress_bar=False)
+                               kernel_name="python3", cwd=str(path.parent), progress_bar=False,
+                               execution_timeout=900)
     assert any(tmp_path.glob("*.json")), "the notebook should write its documented output file"
 
 
