@@ -119,7 +119,7 @@ def library_noise_filtered(enabled: bool = True, timeout: float = 5.0) -> Iterat
     try:
         process = subprocess.Popen([sys.executable, "-m", "handfold.quiet", str(ack_write)], stdin=read_fd,
                                    stdout=saved, stderr=saved, pass_fds=(ack_write,), close_fds=True)
-    except OSError:
+    except (OSError, ValueError):  # no such process here (pass_fds is POSIX only): leave fd 2 as it is
         for fd in (read_fd, write_fd, ack_read, ack_write, saved):
             os.close(fd)
         yield
