@@ -58,6 +58,7 @@ def evaluate(folder: Path, config, overlap: float, track=None) -> dict:
     """Track one recording (or reuse `track`) and compare with its ground truth."""
     from handfold.recording import load_ground_truth, read_metadata
     from handfold.tracking import bridge_gaps, extract_episode, track_recording
+    from handfold.truth import match_actions
 
     start = time.perf_counter()  # what `handfold track` does: stream the colour video and track it
     with warnings.catch_warnings():
@@ -71,24 +72,8 @@ def evaluate(folder: Path, config, overlap: float, track=None) -> dict:
     gt = load_ground_truth(folder)
     camera = read_metadata(folder)[0].to_camera()
     still = np.array([c == "1" for c in gt["still_frames"]])
-    used, matches = set(), []
-    for a in gt["actions"]:
-        # temporal overlap of the grasp intervals (the usual rule for detected actions)
-        t0, t1 = a["pinch_close_frame"], a["pinch_open_frame"]
-        best, best_iou = None, 0.0
-        for j, s in enumerate(episode.steps):
-            inter = min(t1, s.release_frame) - max(t0, s.grasp_frame)
-            union = max(t1, s.release_frame) - min(t0, s.grasp_frame)
-            iou = inter / union if union > 0 else 0.0
-            if j not in used and iou > best_iou:
-                best, best_iou = j, iou
-        if best is not None and best_iou >= overlap:
-            used.add(best)
-            matches.append((a, episode.steps[best]))
-
-    def cm(pixel, point) -> float:
-        z = point["world"][2]
-        return float(np.linalg.norm(camera.pixel_to_table(np.array(pixel), z)[:2] - np.array(point["world"][:2])) * 100)
+    rows = match_actions(episode, gt, camera, overlap)
+    matches = [(gt["actions"][r["action"]], episode.steps[r["step"]]) for r in rows]
 
     obs = [f for s in episode.steps for f in (s.observation_before, s.observation_after) if f is not None]
     missing_obs = sum((s.observation_before is None) + (s.observation_after is None) for s in episode.steps)
@@ -98,10 +83,9 @@ def evaluate(folder: Path, config, overlap: float, track=None) -> dict:
         samples.append((track.landmarks[s.place_frame], a["place"]["pixel"], a["place"]["world"][2]))
     return {"name": folder.parent.name + "/" + folder.name, "frames": track.n_frames, "seconds": seconds,
             "steps": len(episode.steps), "actions": len(gt["actions"]), "matched": len(matches),
-            "pick_cm": [cm(s.pick, a["pick"]) for a, s in matches],
-            "frame_errors": [abs(s.grasp_frame - a["pinch_close_frame"]) for a, s in matches]
-            + [abs(s.release_frame - a["pinch_open_frame"]) for a, s in matches],
-            "place_cm": [cm(s.place, a["place"]) for a, s in matches],
+            "pick_cm": [r["pick_cm"] for r in rows],
+            "frame_errors": [abs(r["grasp_frame_error"]) for r in rows] + [abs(r["release_frame_error"]) for r in rows],
+            "place_cm": [r["place_cm"] for r in rows],
             "obs_ok": int(sum(bool(still[f]) for f in obs)), "obs": len(obs) + missing_obs,
             "samples": samples, "camera": camera, "track": track}
 

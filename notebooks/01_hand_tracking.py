@@ -49,6 +49,7 @@ import numpy as np
 
 from handfold.io import write_json_atomic
 from handfold.recording import load_ground_truth, open_recording
+from handfold.truth import match_actions
 from handfold.tracking import TrackerConfig, extract_episode, pinch_signal, track_hands
 from handfold.widgets import FrameScrubber, draw_frame, draw_signal
 
@@ -151,27 +152,20 @@ plt.show()
 #
 # Synthetic recordings carry `ground_truth.json`: where the pads really met and parted, and when. The
 # tracker never reads it; we compare with it here, in pixels and in centimetres on the table (one
-# pixel of the 64x64 observations the network sees is 0.625 cm).
+# pixel of the 64x64 observations the network sees is 0.625 cm). A tracked step counts as a true
+# action when their grasp intervals overlap by an IoU of at least 0.5 (`handfold.truth.match_actions`,
+# the rule `benchmarks/tracking.py` scores with).
 
 # %%
 report = {"recording": str(recording), "frames": int(track.n_frames), "actions": len(episode.steps)}
 if rec.has_ground_truth():
     gt = load_ground_truth(recording)
-    camera = rec.camera.to_camera()
-    rows = []
-    for s in episode.steps:
-        truth = min(gt["actions"], key=lambda a: abs(a["pinch_close_frame"] - s.grasp_frame))
-        def cm(pixel, point):
-            xy = camera.pixel_to_table(np.array(pixel), point["world"][2])[:2]
-            return float(np.linalg.norm(xy - np.array(point["world"][:2])) * 100)
-        rows.append({"grasp_frame_error": s.grasp_frame - truth["pinch_close_frame"],
-                     "release_frame_error": s.release_frame - truth["pinch_open_frame"],
-                     "pick_px": float(np.linalg.norm(np.array(s.pick) - truth["pick"]["pixel"])),
-                     "pick_cm": cm(s.pick, truth["pick"]), "place_cm": cm(s.place, truth["place"])})
-    for i, r in enumerate(rows, 1):
-        print(f"  {i:2d}: frames off {r['grasp_frame_error']:+d} / {r['release_frame_error']:+d}, "
-              f"pick {r['pick_px']:.1f} px = {r['pick_cm']:.2f} cm, place {r['place_cm']:.2f} cm")
-    report.update(pick_cm_median=float(np.median([r["pick_cm"] for r in rows])),
+    rows = match_actions(episode, gt, rec.camera.to_camera())
+    for r in rows:
+        print(f"  step {r['step'] + 1:2d} = true action {r['action'] + 1:2d}: frames off {r['grasp_frame_error']:+d} / "
+              f"{r['release_frame_error']:+d}, pick {r['pick_px']:.1f} px = {r['pick_cm']:.2f} cm, "
+              f"place {r['place_cm']:.2f} cm")
+    report.update(matched=len(rows), pick_cm_median=float(np.median([r["pick_cm"] for r in rows])),
                   place_cm_median=float(np.median([r["place_cm"] for r in rows])),
                   true_actions_in_frames=sum(a["pinch_open_frame"] < len(frames) for a in gt["actions"]))
     print({k: (round(v, 3) if isinstance(v, float) else v) for k, v in report.items()})
