@@ -21,7 +21,6 @@ import os
 import sys
 import tempfile
 import time
-import warnings
 from collections import Counter
 from pathlib import Path
 
@@ -34,20 +33,13 @@ def _episode_files(pattern: str, recordings: str, work: Path) -> list[str]:
     files = sorted(glob.glob(pattern))
     if files:
         return files
-    from handfold.tracking import TrackingWarning, track_recording
+    from handfold.tracking import track_recordings
 
     folders = sorted(p for p in Path(recordings).glob("episode_*") if p.is_dir())
     if not folders:
         raise SystemExit(f"no episode files match {pattern!r} and no recordings are in {recordings}")
     _log(f"no episode files match {pattern!r}: tracking {len(folders)} recordings in {recordings}")
-    (work / "episodes").mkdir()
-    for folder in folders:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", TrackingWarning)
-            episode, _ = track_recording(folder)
-        files.append(str(episode.save(work / "episodes" / f"{folder.name}.json")))
-        _log(f"  tracked {folder.name}: {len(episode.steps)} steps")
-    return files
+    return [str(f) for f in track_recordings(folders, work / "episodes")]
 
 
 def main() -> int:

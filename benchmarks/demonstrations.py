@@ -91,15 +91,10 @@ def record_extra(work: Path, seeds: list[int], workers: int) -> list[Path]:
 
 
 def _track_one(args: tuple[str, str]) -> str:
-    import warnings
-
-    from handfold.tracking import TrackingWarning, track_recording
+    from handfold.tracking import track_to_file
 
     recording, out = args
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", TrackingWarning)
-        episode, _ = track_recording(recording)
-    episode.save(out)
+    track_to_file(recording, out)
     return out
 
 

@@ -50,7 +50,6 @@ dataset_dir = None       # None: {output_dir}/dataset, where notebook 03 reads i
 # %%
 import glob
 import json
-import warnings
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -62,22 +61,15 @@ from handfold.dataset import (HEATMAP_SIGMA, HEIGHT_RANGE, AugmentConfig, Datase
 from handfold.dataset.visuals import augmentation_before_after, heatmap_panel, sample_grid
 from handfold.io import write_json_atomic
 from handfold.recording import open_recording
-from handfold.tracking import Episode
+from handfold.tracking import Episode, track_recordings
 
 out = Path(output_dir)
 out.mkdir(parents=True, exist_ok=True)
 files = sorted(glob.glob(episodes)) if isinstance(episodes, str) else [str(f) for f in episodes]
 if retrack or not files:
     # no tracked episodes yet (or asked to): track every recording, as notebook 01 did for one
-    from handfold.tracking import TrackingWarning, track_recording
-    (out / "episodes").mkdir(exist_ok=True)
     folders = sorted(p for p in Path(recordings).glob("episode_*") if p.is_dir())[:max_episodes]
-    files = []
-    for folder in folders:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", TrackingWarning)
-            episode, _ = track_recording(folder)
-        files.append(str(episode.save(out / "episodes" / f"{folder.name}.json")))
+    files = [str(f) for f in track_recordings(folders, out / "episodes")]
 files = files[:max_episodes]
 print(f"{len(files)} tracked episodes:", [Path(f).stem for f in files])
 

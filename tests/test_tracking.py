@@ -227,3 +227,18 @@ def test_a_mirrored_reading_maps_back_to_the_plain_pixels():
     assert score == 0.9 and np.allclose(plain, mirrored)
     assert np.allclose(plain[:, 0], xs * width - 0.5) and np.allclose(plain[:, 1], 0.25 * height - 0.5)
     assert _hands_seen(SimpleNamespace(multi_hand_landmarks=None), width, height, mirrored=True) == []
+
+
+def test_track_recordings_writes_one_episode_per_folder_and_keeps_the_warnings_in_it(tmp_path):
+    import warnings as _warnings
+
+    from handfold.tracking import Episode, TrackingWarning, track_recordings
+
+    recording = Path(__file__).resolve().parents[1] / "data" / "recordings" / "episode_000"
+    with _warnings.catch_warnings(record=True) as caught:
+        _warnings.simplefilter("always")
+        files = track_recordings([recording], tmp_path / "episodes", progress=False)
+    assert files == [tmp_path / "episodes" / "episode_000.json"]
+    episode = Episode.load(files[0])
+    assert episode.recording == str(recording) and len(episode.complete_steps()) >= 3
+    assert episode.warnings and not [w for w in caught if issubclass(w.category, TrackingWarning)]

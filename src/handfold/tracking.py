@@ -27,7 +27,7 @@ from concurrent.futures import ThreadPoolExecutor
 from contextlib import nullcontext
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Iterable
+from typing import Iterable, Sequence
 
 import cv2
 import numpy as np
@@ -617,3 +617,29 @@ def track_recording(path: str | Path, config: TrackerConfig | None = None, progr
     return episode, track
 
 
+
+
+def track_to_file(recording: str | Path, out: str | Path, config: TrackerConfig | None = None) -> Episode:
+    """Track one recording folder (or plain video) and save its episode to `out`, as `handfold
+    track` does; the tracker's warnings go into the episode (`Episode.warnings`), not to the screen."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", TrackingWarning)
+        episode, _ = track_recording(recording, config)
+    episode.save(out)
+    return episode
+
+
+def track_recordings(folders: Sequence[str | Path], out_dir: str | Path, config: TrackerConfig | None = None,
+                     progress: bool = True) -> list[Path]:
+    """Track every recording folder into `out_dir/NAME.json` (NAME: the folder's name); the files,
+    in the order given. What notebook 02 and the dataset benchmark do when no tracked episodes exist."""
+    from tqdm import tqdm
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    files = []
+    for folder in tqdm(list(folders), desc="tracking recordings", unit="recording", disable=not progress):
+        path = out_dir / f"{Path(folder).name}.json"
+        track_to_file(folder, path, config)
+        files.append(path)
+    return files
