@@ -276,15 +276,13 @@ def _build_dataset(args: argparse.Namespace) -> int:
 def _train(args: argparse.Namespace) -> int:
     from .dataset import DatasetError
     from .models import CheckpointError, ModelConfig
-    from .training import TrainConfig, check_run_paths, pick_device, run_paths, train
+    from .training import TrainConfig, train
 
     if not Path(args.data).is_dir():
         print(f"handfold train: dataset folder {args.data} does not exist (make it with build-dataset)", file=sys.stderr)
         return 2
     try:
-        check_run_paths(run_paths(args.out), args.data)
         output_file(args.out, "the checkpoint")
-        pick_device(args.device)
         model = ModelConfig(architecture=args.model, width=args.width, depth=args.depth, skips=args.skips)
         options = {} if args.negatives is None else {"negative_ratio": args.negatives}
         config = TrainConfig.for_model(model, steps=args.steps, lr=args.lr, batch_size=args.batch_size,

@@ -73,27 +73,24 @@ def filter_stream(read_fd: int, write_fd: int, ack_fd: int | None = None) -> Non
         pending += chunk
         while _DRAIN in pending:
             before, pending = pending.split(_DRAIN, 1)
-            forward(b"".join(_filtered_lines(before, final=True)))
+            forward(_filtered(before, keep_partial=True)[0])
             if ack_fd is not None:
                 os.write(ack_fd, b".")
-        *lines, pending = pending.split(b"\n")
-        out = [kept if noise_at_end else kept + b"\n" for kept, noise_at_end in map(_clean, lines)]
-        if b"\r" in pending:
-            out.append(_clean(pending)[0])
-            pending = b""
-        forward(b"".join(out))
-    forward(b"".join(_filtered_lines(pending, final=True)))
+        # a progress bar's "\r..." update has no newline: pass it on now (a log line comes whole)
+        out, pending = _filtered(pending, keep_partial=b"\r" in pending)
+        forward(out)
+    forward(_filtered(pending, keep_partial=True)[0])
 
 
-def _filtered_lines(data: bytes, final: bool) -> list[bytes]:
-    """`data` (whole lines, the last perhaps without its newline) without the noise lines."""
-    if not data:
-        return []
+def _filtered(data: bytes, keep_partial: bool) -> tuple[bytes, bytes]:
+    """`data` without its noise lines, and what is left over: the last, unfinished line, unless
+    `keep_partial` filters and passes it on too."""
     *lines, last = data.split(b"\n")
     out = [kept if noise_at_end else kept + b"\n" for kept, noise_at_end in map(_clean, lines)]
-    if last:
+    if keep_partial and last:
         out.append(_clean(last)[0])
-    return out
+        last = b""
+    return b"".join(out), last
 
 
 @contextmanager

@@ -41,6 +41,7 @@ from typing import Iterator
 import cv2
 import numpy as np
 
+from .checks import FieldError, field, json_object, number_list
 from .io import write_json_atomic
 
 FORMAT = "handfold-recording"
@@ -99,8 +100,6 @@ class CameraInfo:
     def from_dict(data: dict, where: str = "camera.json") -> "CameraInfo":
         """Read and check camera.json's fields: each of the right type, finite and in range, or a
         RecordingError naming the file (`where`) and the field."""
-        from .checks import FieldError, field, json_object, number_list
-
         required = ("width", "height", "fx", "fy", "cx", "cy", "depth_scale", "distance")
         try:
             data = json_object(data, where)
@@ -161,8 +160,6 @@ def read_metadata(folder: str | Path) -> tuple[CameraInfo, dict]:
 
 def check_recording_info(info, where: str = "recording.json") -> dict:
     """recording.json's fields that the readers use: `frames` (an integer >= 1) and `fps` (> 0)."""
-    from .checks import FieldError, field, json_object
-
     try:
         json_object(info, where)
         if "frames" in info:

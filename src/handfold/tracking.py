@@ -32,6 +32,8 @@ from typing import Iterable, Sequence
 import cv2
 import numpy as np
 
+from .checks import FieldError, json_object, number, number_list
+
 THUMB_TIP, INDEX_TIP, WRIST, MIDDLE_MCP = 4, 8, 0, 9
 
 
@@ -403,8 +405,6 @@ class Episode:
     def from_dict(data: dict, where: str = "episode") -> "Episode":
         """An episode from its JSON, every field checked: a FieldError (a ValueError) names `where`
         and the field, so a hand-edited or damaged file stops before the dataset builder uses it."""
-        from .checks import FieldError, json_object
-
         json_object(data, where)
         if data.get("format") != "handfold-episode":
             raise ValueError(f"{where} is not a handfold episode (missing format: handfold-episode)")
@@ -446,20 +446,14 @@ class Episode:
 
 
 def _int(value, where: str, minimum: int = 0) -> int:
-    from .checks import number
-
     return number(value, where, integer=True, minimum=minimum)
 
 
 def _pair(value, where: str, integer: bool = True, minimum: float | None = 0) -> list:
-    from .checks import number_list
-
     return number_list(value, where, length=2, integer=integer, minimum=minimum)
 
 
 def _intervals(value, where: str) -> list[list[int]]:
-    from .checks import FieldError
-
     if not isinstance(value, list):
         raise FieldError(f"{where} must be a list of [start, end] frame pairs")
     pairs = [_pair(v, f"{where}[{k}]") for k, v in enumerate(value)]
@@ -471,8 +465,6 @@ def _intervals(value, where: str) -> list[list[int]]:
 
 def _step(data, where: str) -> Step:
     """One step of an episode's JSON, checked field by field."""
-    from .checks import FieldError, json_object, number
-
     json_object(data, where)
     names = set(Step.__dataclass_fields__)
     if set(data) != names:

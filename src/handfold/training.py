@@ -44,6 +44,7 @@ import numpy as np
 import torch
 from torch.nn import functional as F
 
+from . import checks
 from .dataset import HEATMAP_SIGMA, PickPlaceDataset, StoredDataset, load_dataset
 from .io import write_text_atomic
 from .models import CheckpointError, ModelConfig, build_model, read_checkpoint, save_checkpoint
@@ -123,13 +124,12 @@ def run_paths(out: str | Path) -> dict[str, Path]:
 def check_run_paths(paths: dict[str, Path], data: str | Path | None = None) -> None:
     """Refuse (ValueError) a run whose files would overwrite each other or the dataset: `--out
     model.json` would make the run summary (stem + .json) the best checkpoint itself."""
-    from .checks import distinct_outputs
     from .dataset.build import MANIFEST, SPLITS
 
     names = {"best": "best checkpoint", "last": "resume state (.last.pt)", "log": "training log (.log.jsonl)",
              "config": "run summary (.json)"}
     inputs = [] if data is None else [Path(data) / MANIFEST, *(Path(data) / f"{s}.npz" for s in SPLITS)]
-    distinct_outputs({names[k]: v for k, v in paths.items()}, inputs)
+    checks.distinct_outputs({names[k]: v for k, v in paths.items()}, inputs)
     if paths["best"].suffix != ".pt":
         raise ValueError(f"the checkpoint {paths['best']} should end in .pt (its summary is written beside it as "
                          f"{paths['config'].name})")
@@ -245,13 +245,11 @@ def _saved_config(saved) -> "TrainConfig | None":
 
 
 def _log_record(line: str, where: str) -> dict:
-    from .checks import field, json_object
-
     try:
-        record = json_object(json.loads(line), where)
+        record = checks.json_object(json.loads(line), where)
     except json.JSONDecodeError as err:
         raise ValueError(f"{where} is not valid JSON: {err}") from None
-    field(record, "step", where, integer=True, minimum=0)
+    checks.field(record, "step", where, integer=True, minimum=0)
     for key, value in record.items():
         # losses and errors are numbers (NaN included: a diverged run is a fact to plot), "best" a flag
         expected = bool if key == "best" else (int, float)
@@ -266,7 +264,8 @@ def read_training_log(path: str | Path) -> list[dict]:
     a JSON object with an integer step and numbers, or ValueError naming the file and line.
     A torn last line (the run was killed while writing it) is left out with a warning."""
     path = Path(path)
-    lines = path.read_text().splitlines()
+    text = path.read_text()
+    lines = text.splitlines()
     records = []
     for k, line in enumerate(lines):
         if not line.strip():
@@ -274,7 +273,7 @@ def read_training_log(path: str | Path) -> list[dict]:
         try:
             records.append(_log_record(line, f"{path} line {k + 1}"))
         except ValueError:
-            if k == len(lines) - 1 and not path.read_text().endswith("\n"):
+            if k == len(lines) - 1 and not text.endswith("\n"):
                 warnings.warn(f"{path}: the last line is incomplete (the run was interrupted); left out",
                               stacklevel=2)
                 break
@@ -305,6 +304,8 @@ def train(data: str | Path | StoredDataset, out: str | Path, config: TrainConfig
     from tqdm import tqdm
 
     config = config or TrainConfig()
+    paths = run_paths(out)
+    check_run_paths(paths, data.path if isinstance(data, StoredDataset) else data)  # before any loading
     device = pick_device(device)
     stored = data if isinstance(data, StoredDataset) else load_dataset(data)
     dataset = PickPlaceDataset(stored, split="train", negative_ratio=config.negative_ratio,
@@ -314,8 +315,6 @@ def train(data: str | Path | StoredDataset, out: str | Path, config: TrainConfig
     if abs(config.model.sigma - HEATMAP_SIGMA) > 1e-9:
         warnings.warn(f"training with sigma {config.model.sigma}, not HEATMAP_SIGMA {HEATMAP_SIGMA}: the policy "
                       f"will feed the checkpoint's own sigma", stacklevel=2)
-    paths = run_paths(out)
-    check_run_paths(paths, stored.path)
     paths["best"].parent.mkdir(parents=True, exist_ok=True)
 
     model = build_model(config.model, seed=config.seed).to(device)

@@ -38,6 +38,8 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
+from .. import checks
+
 from .augment import AugmentConfig, augment_action
 from .heatmaps import HEATMAP_SIGMA
 from .labels import EROSION_PX, snap_to_mask
@@ -466,30 +468,28 @@ class StoredDataset:
 
 def _check_manifest(manifest, mpath: Path) -> None:
     """The manifest fields `load_dataset` reads, each of the right type (DatasetError naming the field)."""
-    from ..checks import FieldError, field, json_object
-
     try:
-        json_object(manifest, str(mpath))
+        checks.json_object(manifest, str(mpath))
         if manifest.get("format") != FORMAT:
             raise DatasetError(f"{mpath} is not a {FORMAT} manifest")
         if manifest.get("version") != VERSION:
             raise DatasetError(f"{mpath} has version {manifest.get('version')}; this handfold reads version {VERSION}")
-        size = field(manifest, "observation_size", str(mpath), integer=True, minimum=1)
+        size = checks.field(manifest, "observation_size", str(mpath), integer=True, minimum=1)
         if size != OBSERVATION_SIZE:
             raise DatasetError(f"{mpath}: observation_size {size}; this handfold reads {OBSERVATION_SIZE}")
         for key in ("files", "counts", "config"):
-            json_object(manifest.get(key), f"{mpath}: {key}")
+            checks.json_object(manifest.get(key), f"{mpath}: {key}")
         for s in SPLITS:
-            entry = json_object(manifest["files"].get(f"{s}.npz", {}), f"{mpath}: files.{s}.npz")
+            entry = checks.json_object(manifest["files"].get(f"{s}.npz", {}), f"{mpath}: files.{s}.npz")
             if entry:
-                field(entry, "bytes", f"{mpath}: files.{s}.npz", integer=True, minimum=0)
+                checks.field(entry, "bytes", f"{mpath}: files.{s}.npz", integer=True, minimum=0)
                 if not isinstance(entry.get("sha256"), str):
-                    raise FieldError(f"{mpath}: files.{s}.npz.sha256 must be a hex string")
-            field(json_object(manifest["counts"].get(s), f"{mpath}: counts.{s}"), "samples",
+                    raise checks.FieldError(f"{mpath}: files.{s}.npz.sha256 must be a hex string")
+            checks.field(checks.json_object(manifest["counts"].get(s), f"{mpath}: counts.{s}"), "samples",
                   f"{mpath}: counts.{s}", integer=True, minimum=0)
         if not isinstance(manifest.get("content_sha256"), str):
-            raise FieldError(f"{mpath}: content_sha256 must be a hex string")
-    except FieldError as err:
+            raise checks.FieldError(f"{mpath}: content_sha256 must be a hex string")
+    except checks.FieldError as err:
         raise DatasetError(str(err)) from None
 
 

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..checks import FieldError, field
 from ..io import write_json_atomic
 
 #: Fewest correspondences a calibration needs (3 fix an affine map exactly; a 4th gives a residual).
@@ -106,8 +107,6 @@ class Calibration:
     @staticmethod
     def from_dict(data: dict) -> "Calibration":
         """Rebuild a calibration from `to_dict`'s output (residuals are recomputed, not trusted)."""
-        from ..checks import FieldError, field
-
         if not isinstance(data, dict):
             raise CalibrationError(f"a calibration is a JSON object ({{...}}), got {type(data).__name__}")
         if data.get("format") != CALIBRATION_FORMAT:
