@@ -46,7 +46,7 @@ def _log(msg: str) -> None:
 
 
 def _observation_px(world, xy: np.ndarray) -> np.ndarray:
-    from handfold.dataset.observation import ObservationGeometry
+    from handfold.geometry import ObservationGeometry
 
     geometry = ObservationGeometry.of(world.camera)
     return geometry.to_observation(world.camera.table_to_pixel(np.asarray(xy, dtype=float)))

@@ -5,7 +5,7 @@
                                         [--dataset DIR] [--agreement-samples 200]
 
 Timing: the flat cloth of the cloth world (~1,300 mask pixels of 64x64). `decision_s_median` is the
-default `Policy.decide` (coarse-to-fine search, batched, channels_last, inference_mode);
+default `PickToPlacePolicy.decide` (coarse-to-fine search, batched, channels_last, inference_mode);
 `exhaustive_s_median` the batched exhaustive search over every mask pixel; `naive_s_median` the
 straightforward evaluation, one pick at a time through the whole network (`naive_decide`).
 `speedup` = naive / decision.
@@ -59,7 +59,7 @@ def main() -> None:
 
     from handfold.dataset import observe_frame
     from handfold.models import ModelConfig, build_model, count_parameters, load_checkpoint
-    from handfold.policy import Policy, naive_decide
+    from handfold.policy import CoarseToFineSearch, ExhaustiveSearch, PickToPlacePolicy, naive_decide
     from handfold.training import pick_device
     from handfold.world import ClothWorld, crumpled
 
@@ -76,8 +76,9 @@ def main() -> None:
     flat = observe_frame(world.render(noise=False), world.camera)
     world.set_state(crumpled(world, 1))
     observations = [flat, observe_frame(world.render(noise=False), world.camera)]
-    policy = Policy(model, batch_size=args.batch_size, screen=args.screen, verify_top=args.verify_top,
-                    refine_top=args.refine_top, edge_band=args.edge_band)
+    search = CoarseToFineSearch(refine_top=args.refine_top, screen=args.screen, verify_top=args.verify_top,
+                                edge_band=args.edge_band)
+    policy = PickToPlacePolicy(model, search, batch_size=args.batch_size)
 
     def timed(fn, repeats):
         times = []
@@ -91,12 +92,12 @@ def main() -> None:
 
     policy.decide(flat)  # warm-up
     decision_s, fast = timed(lambda: policy.decide(flat), args.repeats)
-    exhaustive_s, _ = timed(lambda: policy.decide(flat, search="exhaustive"), args.repeats)
+    exhaustive_s, _ = timed(lambda: policy.decide(flat, search=ExhaustiveSearch()), args.repeats)
     _log(f"policy: {decision_s:.3f} s per decision (coarse-to-fine, {int(np.isfinite(fast.pick_scores).sum())} "
          f"picks scored), {exhaustive_s:.3f} s exhaustive, on {int(flat.mask.sum())} mask pixels")
     exact_agree, naive_s = [], None
     for k, obs in enumerate(observations):
-        exact = policy.decide(obs, search="exhaustive")
+        exact = policy.decide(obs, search=ExhaustiveSearch())
         seconds, naive = timed(lambda: naive_decide(model, obs), args.naive_repeats if k == 0 else 1)
         naive_s = seconds if k == 0 else naive_s
         exact_agree.append(bool(np.array_equal(exact.pick, naive.pick) and np.array_equal(exact.place, naive.place)))
@@ -104,9 +105,9 @@ def main() -> None:
 
     agree, scored_share = _agreement(policy, args.dataset, args.agreement_samples)
     print(json.dumps({
-        "mask_pixels": int(flat.mask.sum()), "decision_s_median": decision_s, "search": policy.search,
-        "screen": policy.screen, "verify_top": policy.verify_top, "refine_top": policy.refine_top,
-        "edge_band": policy.edge_band,
+        "mask_pixels": int(flat.mask.sum()), "decision_s_median": decision_s, "search": search.name,
+        "screen": search.precision(device), "verify_top": search.verify_top, "refine_top": search.refine_top,
+        "edge_band": search.edge_band,
         "exhaustive_s_median": exhaustive_s, "naive_s_median": naive_s,
         "naive": "one pick at a time through the whole network",
         "speedup": naive_s / decision_s, "agreement": float(np.mean(agree)), "agreement_observations": len(agree),
@@ -127,6 +128,7 @@ def _agreement(policy, dataset: str | None, samples: int):
     import numpy as np
 
     from handfold.dataset import AugmentConfig, DatasetConfig, build_dataset, load_dataset
+    from handfold.policy import ExhaustiveSearch
 
     with tempfile.TemporaryDirectory() as tmp:
         if dataset is None:
@@ -141,7 +143,7 @@ def _agreement(policy, dataset: str | None, samples: int):
         for k, i in enumerate(index):
             obs, mask = val["observation"][i].astype(np.float32), val["mask"][i]
             fast = policy.decide(obs, mask)
-            exact = policy.decide(obs, mask, search="exhaustive")
+            exact = policy.decide(obs, mask, search=ExhaustiveSearch())
             agree.append(bool(np.array_equal(fast.pick, exact.pick) and np.array_equal(fast.place, exact.place)))
             share.append(float(np.isfinite(fast.pick_scores).sum() / mask.sum()))
             if (k + 1) % 25 == 0:

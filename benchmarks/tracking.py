@@ -70,7 +70,7 @@ def evaluate(folder: Path, config, overlap: float, track=None) -> dict:
             episode = extract_episode(track, config, recording=str(folder))
     seconds = time.perf_counter() - start
     gt = load_ground_truth(folder)
-    camera = read_metadata(folder)[0].to_camera()
+    camera = read_metadata(folder)[0]
     still = np.array([c == "1" for c in gt["still_frames"]])
     rows = match_actions(episode, gt, camera, overlap)
     matches = [(gt["actions"][r["action"]], episode.steps[r["step"]]) for r in rows]

@@ -34,15 +34,15 @@ max_actions = 15    # the paper's episode length
 output_dir = "../outputs"
 
 # %%
-import json
 from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
 
 from handfold.io import write_json_atomic
-from handfold.world import ClothWorld, ScriptedDemonstrator, cloth_mask, crumpled, episode_success
-from handfold.world.metrics import rasterize
+from handfold.world import ClothWorld, ScriptedDemonstrator, crumpled, episode_success
+from handfold.world.figures import (plot_coverages, plot_frame_channels, plot_frame_strip, plot_goal_fit,
+                                    plot_seeing_view, plot_step_metrics)
 
 world = ClothWorld(seed=seed)
 print("cloth:", world.config.cloth)
@@ -73,21 +73,9 @@ print("as stored:", world.camera.depth_to_uint16(np.array([depth])), "units")
 # %%
 world.set_state(crumpled(world, seed))
 frame = world.render()
-
-def show(frame, title):
-    cam = world.camera
-    fig, ax = plt.subplots(1, 4, figsize=(15, 3.8))
-    h = cam.crop(cam.height_from_depth(frame.depth)) * 1000
-    ax[0].imshow(cam.crop(frame.rgb)); ax[0].set_title("RGB")
-    im = ax[1].imshow(h, cmap="viridis", vmin=0, vmax=max(10, np.nanpercentile(h, 99.5)))
-    ax[1].set_title("height above table (mm)"); fig.colorbar(im, ax=ax[1], fraction=0.046)
-    ax[2].imshow(cam.crop(frame.ir), cmap="gray"); ax[2].set_title("IR intensity")
-    ax[3].imshow(cam.crop(cloth_mask(frame.ir)), cmap="gray"); ax[3].set_title("mask: IR > 30")
-    for a in ax: a.axis("off")
-    fig.suptitle(title); plt.show()
-
 m = world.measure(frame)
-show(frame, f"crumpled (seed {seed}): coverage {m.coverage:.2f}, IoU {m.iou:.2f}")
+plot_frame_channels(frame, world.camera, f"crumpled (seed {seed}): coverage {m.coverage:.2f}, IoU {m.iou:.2f}")
+plt.show()
 
 # %% [markdown]
 # ## 3. The metrics
@@ -111,10 +99,10 @@ show(frame, f"crumpled (seed {seed}): coverage {m.coverage:.2f}, IoU {m.iou:.2f}
 
 # %%
 demo = ScriptedDemonstrator(world, seed=seed, max_actions=max_actions)
-frames, history, actions = [world.render()], [m], []
+frames, history, actions = [world.render()], [world.measure()], []  # measured noise-free, as the evaluation
 while (action := demo.step()) is not None:
     frames.append(world.render())
-    history.append(world.measure(frames[-1]))
+    history.append(world.measure())
     actions.append(action)
     print(f"action {len(actions):2d} {action.phase:6s} grasp {action.grasp_width * 1000:4.0f} mm  "
           f"coverage {history[-1].coverage:.3f}  IoU {history[-1].iou:.3f}")
@@ -124,38 +112,20 @@ isc = max(h.coverage for h in history)
 print(f"\nactions {len(actions)}, ISC {isc:.3f}, best IoU {history[best].iou:.3f} at step {best}, success {success}")
 
 # %%
-n = len(frames)
-fig, ax = plt.subplots(1, n, figsize=(2.1 * n, 2.4))
-for k, (f, h) in enumerate(zip(frames, history)):
-    ax[k].imshow(world.camera.crop(f.rgb)); ax[k].axis("off")
-    ax[k].set_title(f"{k}: c {h.coverage:.2f}\nIoU {h.iou:.2f}", fontsize=8)
-plt.suptitle("the demonstration, step by step"); plt.show()
-
-fig, ax = plt.subplots(figsize=(6, 3))
-ax.plot([h.coverage for h in history], "o-", label="coverage")
-ax.plot([h.iou for h in history], "s-", label="IoU with goal")
-ax.axhline(0.80, color="gray", ls="--", lw=0.8, label="success IoU")
-ax.set_xlabel("step"); ax.set_ylim(0, 1.05); ax.legend(); plt.show()
+plot_frame_strip(frames, history, world.camera, title="the demonstration, step by step"); plt.show()
+plot_step_metrics(history); plt.show()
 
 # %% [markdown]
 # The smoothed state (just before the first fold) and the final triangle, in all three channels, and
-# the final mask with the best-aligned goal drawn over it:
+# the final mask beside the goal turned to their best alignment (what the IoU compares):
 
 # %%
 phases = [a.phase for a in actions]
 before_fold = phases.index("fold1") if "fold1" in phases else len(actions)
-show(frames[before_fold], f"smoothed: coverage {history[before_fold].coverage:.2f}")
-show(frames[-1], f"folded: IoU {history[-1].iou:.2f}")
-
-from handfold.world.metrics import best_iou
-mask = world.metric_mask(frames[-1])
-fit = best_iou(mask, world.goal, world.metric_pixel_size)
-goal = rasterize(world.goal, mask.shape, world.metric_pixel_size, fit.angle)
-fig, ax = plt.subplots(1, 2, figsize=(7, 3.5))
-ax[0].imshow(mask, cmap="gray"); ax[0].set_title("final mask")
-ax[1].imshow(goal, cmap="gray"); ax[1].set_title(f"goal at {np.degrees(fit.angle):.0f} deg (IoU {fit.iou:.2f})")
-for a in ax: a.axis("off")
-plt.show()
+smoothed = history[before_fold]
+plot_frame_channels(frames[before_fold], world.camera, f"smoothed: coverage {smoothed.coverage:.2f}"); plt.show()
+plot_frame_channels(frames[-1], world.camera, f"folded: IoU {history[-1].iou:.2f}"); plt.show()
+plot_goal_fit(world, frames[-1]); plt.show()
 
 # %% [markdown]
 # ## 4b. A demonstrator that only sees
@@ -173,20 +143,8 @@ from handfold.world import SeeingDemonstrator, View
 
 world.set_state(crumpled(world, seed))
 seeing = SeeingDemonstrator.for_world(world, seed=seed, max_actions=max_actions)
-view = View.of(world.render(noise=False))
-mask, height = seeing.grid.read(view)
-first = seeing.decide(view)
-fig, ax = plt.subplots(figsize=(4, 4))
-half = world.config.table.half
-ax.imshow(height * 1000, origin="lower", extent=[-half, half, -half, half], cmap="viridis")
-corners = seeing.square.corners(seeing.width, seeing.length)
-square = np.vstack([corners, corners[:1]])
-ax.plot(square[:, 0], square[:, 1], "w-", lw=1, label="target square")
-ax.annotate("", first.place, first.pick, arrowprops=dict(arrowstyle="->", color="r", lw=2))
-ax.set_title("what it sees: height (mm), its first pull"); ax.legend(loc="lower left", fontsize=7); plt.show()
+plot_seeing_view(seeing, View.of(world.render(noise=False))); plt.show()
 
-world.set_state(crumpled(world, seed))
-seeing = SeeingDemonstrator.for_world(world, seed=seed, max_actions=max_actions)
 seen_history = [world.measure()]
 while (action := seeing.step(world)) is not None:
     seen_history.append(world.measure())
@@ -196,10 +154,7 @@ seen_best, seen_success = episode_success(seen_history)
 print(f"seeing demonstrator: {len(seen_history) - 1} actions, ISC {max(h.coverage for h in seen_history):.3f}, "
       f"best IoU {seen_history[seen_best].iou:.3f}, success {seen_success}")
 
-fig, ax = plt.subplots(figsize=(6, 3))
-ax.plot([h.coverage for h in history], "o-", label="privileged (oracle)")
-ax.plot([h.coverage for h in seen_history], "s-", label="seeing")
-ax.set_xlabel("actions"); ax.set_ylabel("coverage"); ax.set_ylim(0, 1.05); ax.legend(); plt.show()
+plot_coverages({"privileged (oracle)": history, "seeing": seen_history}); plt.show()
 
 # %% [markdown]
 # Over 50 crumpled starts no recording or evaluation uses, `benchmarks/demonstrator.py` measures how

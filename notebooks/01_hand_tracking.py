@@ -160,7 +160,7 @@ plt.show()
 report = {"recording": str(recording), "frames": int(track.n_frames), "actions": len(episode.steps)}
 if rec.has_ground_truth():
     gt = load_ground_truth(recording)
-    rows = match_actions(episode, gt, rec.camera.to_camera())
+    rows = match_actions(episode, gt, rec.camera)
     for r in rows:
         print(f"  step {r['step'] + 1:2d} = true action {r['action'] + 1:2d}: frames off {r['grasp_frame_error']:+d} / "
               f"{r['release_frame_error']:+d}, pick {r['pick_px']:.1f} px = {r['pick_cm']:.2f} cm, "

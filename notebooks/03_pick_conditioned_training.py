@@ -80,7 +80,7 @@ import torch
 from handfold.dataset import AugmentConfig, DatasetConfig, gaussian_heatmap, load_or_build_dataset
 from handfold.io import write_json_atomic
 from handfold.models import ModelConfig, PickToPlace, count_parameters, load_checkpoint
-from handfold.policy import Policy
+from handfold.policy import ExhaustiveSearch, PickToPlacePolicy
 from handfold.training import TrainConfig, read_training_log, run_paths, train
 
 out = Path(output_dir)
@@ -140,14 +140,14 @@ plt.tight_layout(); plt.show()
 shown = Path(shipped_checkpoint)
 model, ckpt = load_checkpoint(shown if shown.is_file() else checkpoint, architecture="picktoplace")
 print("showing", shown if shown.is_file() else checkpoint, "| trained steps:", ckpt.get("step"))
-policy = Policy(model)
+policy = PickToPlacePolicy(model)
 val = data["validation"]
 i = len(val["pick"]) // 2
 obs, mask = val["observation"][i].astype(np.float32), val["mask"][i]
 ys, xs = np.nonzero(mask)
 far = int(np.argmax((xs - val["pick"][i][0]) ** 2 + (ys - val["pick"][i][1]) ** 2))
 picks = {"demonstrated pick": val["pick"][i], "a far pick": np.array([xs[far], ys[far]])}
-decision = policy.decide(obs, mask, search="exhaustive")  # every pick scored, for the pick map
+decision = policy.decide(obs, mask, search=ExhaustiveSearch())  # every pick scored, for the pick map
 fig, ax = plt.subplots(1, 4, figsize=(14, 3.6))
 for a, (name, p) in zip(ax[:2], picks.items()):
     with torch.inference_mode():

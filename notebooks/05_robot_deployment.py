@@ -31,10 +31,11 @@
 # 2. plans the primitive for the policy's first action, checks it against the workspace box and speed
 #    limits (a dry run), and shows it in 3D over the cloth;
 # 3. shows a narrow and a wide grasp at the same spot of a folded cloth taking one and both layers;
-# 4. runs the shipped PickToPlace policy on the simulated arm from a crumpled cloth, closed loop.
+# 4. runs the shipped PickToPlace policy on the simulated arm from a crumpled cloth, closed loop, and
+#    (if `compare_world`) the evaluation's own episode of the same policy from the same cloth.
 
 # %% tags=["parameters"]
-seed = 0                   # the crumpled cloth, the click noise and the camera noise
+seed = 0                   # the crumpled cloth (held-out evaluation start `seed`), the click and camera noise
 steps = 15                 # the paper's episode length
 calibration_grid = 5       # touch points per side of the table (grid x grid correspondences)
 click_noise_px = 1.0       # standard deviation of a person's clicks, camera pixels
@@ -50,22 +51,24 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
+from handfold.evaluation import EpisodeSpec, initial_state, run_episode
 from handfold.io import write_json_atomic
 from handfold.robot import (Calibration, SimulatedArm, SimulatedCamera, UnsafePlanError, calibration_error_mm,
-                            calibration_targets, dry_run, execute_plan, fit_calibration, path_clearance,
-                            plan_pick_and_place, run_policy, simulate_clicks)
-from handfold.world import NARROW_GRASP, WIDE_GRASP, ClothWorld, crumpled, episode_success
+                            calibration_targets, dry_run, execute_on_copy, fit_calibration, folded_in_half,
+                            grasp_layers, path_clearance, plan_pick_and_place, plot_calibration, plot_grasp_layers,
+                            plot_plans_3d, plot_robot_episode, run_policy, simulate_clicks)
+from handfold.world import NARROW_GRASP, WIDE_GRASP, ClothWorld
+from handfold.world.figures import plot_step_metrics
 
 started = time.time()
 out = Path(output_dir)
 out.mkdir(parents=True, exist_ok=True)
 
-def crumpled_world(seed):
-    world = ClothWorld(seed=seed)
-    world.set_state(crumpled(world, seed))
-    return world
-
-world = crumpled_world(seed)
+# the crumpled cloth an evaluation episode of PickToPlace starts from (held-out start `seed`), so that
+# section 4 can run the evaluation's own episode beside the arm's
+spec = EpisodeSpec("picktoplace", "heldout", run=seed, steps=steps, seed=seed, checkpoint=checkpoint)
+world = ClothWorld(seed=seed)
+world.set_state(initial_state(world, spec.task, spec.configuration, spec.run))
 arm, camera = SimulatedArm(world), SimulatedCamera(world)
 print("the table in the robot frame:", arm.pose)
 print("workspace box (robot frame, m):", arm.workspace.low, "->", arm.workspace.high)
@@ -98,22 +101,8 @@ print(f"fitted map vs the true one over the table: RMS {np.sqrt(np.mean(map_erro
       f"max {map_error.max():.2f} mm")
 print("saved", calibration_path)
 
-u0, v0, size = world.camera.workspace_crop()
 frame0 = camera.capture()
-fitted_uv = calibration.robot_to_pixel(targets)
-fig, ax = plt.subplots(1, 2, figsize=(11, 4.2))
-ax[0].imshow(world.camera.crop(frame0.rgb))
-ax[0].plot(clicks[:, 0] - u0, clicks[:, 1] - v0, "y+", ms=9, label="clicked")
-gain = 20
-ax[0].quiver(clicks[:, 0] - u0, clicks[:, 1] - v0, gain * (fitted_uv[:, 0] - clicks[:, 0]),
-             gain * (fitted_uv[:, 1] - clicks[:, 1]), color="cyan", angles="xy", scale_units="xy", scale=1,
-             width=0.004, label=f"residual x{gain}")
-ax[0].legend(fontsize=8, loc="lower right"); ax[0].axis("off")
-ax[0].set_title("calibration touches, as the camera sees them")
-ax[1].bar(range(len(clicks)), calibration.residuals_mm, color="tab:blue")
-ax[1].axhline(calibration.rms_mm, color="k", ls="--", lw=0.8, label=f"RMS {calibration.rms_mm:.2f} mm")
-ax[1].set_xlabel("correspondence"); ax[1].set_ylabel("residual (mm)"); ax[1].legend()
-plt.tight_layout(); plt.show()
+plot_calibration(calibration, frame0, world.camera); plt.show()
 
 # %% [markdown]
 # The fit is exact only **on the table plane**. A point on top of the cloth is seen along a slanted ray,
@@ -138,10 +127,10 @@ for height in (0.008, 0.03):
 
 # %%
 from handfold.models import load_checkpoint
-from handfold.policy import Policy
+from handfold.policy import PickToPlacePolicy
 
 model, checkpoint_info = load_checkpoint(checkpoint, architecture="picktoplace")
-policy = Policy(model)
+policy = PickToPlacePolicy(model)
 print("policy:", checkpoint, "| trained steps:", checkpoint_info.get("step"))
 
 action = policy.act(frame0, world.camera)
@@ -166,7 +155,8 @@ except UnsafePlanError as err:
 
 
 # %% [markdown]
-# The plan in 3D over the cloth (robot frame), executed by the simulated arm on a copy of the world: left
+# The plan in 3D over the cloth (robot frame), executed by the simulated arm on a copy of the world
+# (`execute_on_copy`, so the cloth section 4 starts from stays as it is; `plot_plans_3d` draws it): left
 # the policy's first action, right a fold planned from a flat cloth's corner to the opposite one. Shown:
 # the numbered waypoints as planned (the guarded descent aims 5 mm below the table and stops where the
 # fingertips touch the cloth), the fingertip path the arm took (red while it held cloth), the fingers'
@@ -174,93 +164,38 @@ except UnsafePlanError as err:
 # and after (grey).
 
 # %%
-def execute_on_copy(world_copy, plan):
-    copy_arm = SimulatedArm(world_copy, arm.pose)
-    before = copy_arm.pose.table_to_robot(world_copy.state.positions)
-    contact = execute_plan(plan, copy_arm, copy_arm.workspace)
-    return copy_arm, before, contact
-
-def draw_plan(ax, copy_arm, plan, before, contact, title):
-    after = copy_arm.pose.table_to_robot(copy_arm.world.state.positions)
-    for points, colour, alpha in ((before, "tab:red", 0.35), (after, "tab:gray", 0.6)):
-        ax.plot_trisurf(points[:, 0], points[:, 1], points[:, 2], triangles=world.faces, color=colour, alpha=alpha,
-                        linewidth=0)
-    wp = plan.positions
-    ax.plot(*wp.T, "o--", color="tab:blue", ms=4, lw=0.8, label="planned waypoints")
-    for i, p in enumerate(wp):
-        ax.text(*p, str(i), fontsize=8, color="tab:blue")
-    trace = copy_arm.trace_array()
-    held = trace[:, 4] > 0
-    ax.plot(*trace[~held, :3].T, ".", color="k", ms=1, label="fingertips, open")
-    ax.plot(*trace[held, :3].T, ".", color="red", ms=1.5, label="fingertips, holding cloth")
-    closing = 0.5 * plan.grasp_width * np.array([math.cos(plan.yaw), math.sin(plan.yaw), 0.0])
-    ax.plot(*np.stack([contact - closing, contact + closing]).T, "-", color="gold", lw=4, label="fingers at the grasp")
-    ax.set_xlabel("robot x (m)"); ax.set_ylabel("robot y (m)"); ax.set_zlabel("z (m)")
-    ax.view_init(30, -125); ax.set_box_aspect((1, 1, 0.4)); ax.set_title(title, fontsize=10)
-
-first_arm, first_before, first_contact = execute_on_copy(crumpled_world(seed), plan)
-print(f"policy's action: contact {1000 * (first_contact[2] - calibration.table_z):.1f} mm above the table, "
-      f"{first_arm.last_grasp.size} particles taken, {first_arm.elapsed:.1f} s of arm motion")
+first = execute_on_copy(world, plan, arm.pose)  # the closed loop of section 4 starts from `world` untouched
+print(f"policy's action: contact {1000 * (first.contact[2] - calibration.table_z):.1f} mm above the table, "
+      f"{first.arm.last_grasp.size} particles taken, {first.arm.elapsed:.1f} s of arm motion")
 flat = ClothWorld(seed=seed)
 corners = flat.state.positions[flat.topology.corners()[[0, 2]], :2]
 corner_uv = flat.camera.table_to_pixel(corners)
 fold_plan = plan_pick_and_place(calibration.pixel_to_robot(corner_uv[0]), calibration.pixel_to_robot(corner_uv[1]),
                                 WIDE_GRASP, table_z=calibration.table_z, clearance=flat.config.cloth.thickness,
                                 workspace=arm.workspace)
-fold_arm, fold_before, fold_contact = execute_on_copy(flat, fold_plan)
-print(f"fold: wrist yaw {math.degrees(fold_plan.yaw):+.0f} deg, {fold_arm.last_grasp.size} particles taken, "
-      f"IoU with the goal {flat.measure().iou:.2f} (a single ideal fold scores at most 0.50)")
+fold = execute_on_copy(flat, fold_plan, arm.pose)
+fold_iou = fold.world.measure().iou
+print(f"fold: wrist yaw {math.degrees(fold_plan.yaw):+.0f} deg, {fold.arm.last_grasp.size} particles taken, "
+      f"IoU with the goal {fold_iou:.2f} (a single ideal fold scores at most 0.50)")
 
-fig = plt.figure(figsize=(14, 6))
-ax = fig.add_subplot(1, 2, 1, projection="3d")
-draw_plan(ax, first_arm, plan, first_before, first_contact, "the policy's first action")
-ax.legend(fontsize=7, loc="upper left")
-draw_plan(fig.add_subplot(1, 2, 2, projection="3d"), fold_arm, fold_plan, fold_before, fold_contact,
-          "a corner-to-corner fold")
-plt.tight_layout(); plt.show()
+plot_plans_3d({"the policy's first action": first, "a corner-to-corner fold": fold}); plt.show()
 
 # %% [markdown]
 # ## 3. Narrow and wide grasps on a folded cloth
 #
-# Fold a flat cloth in half, then grasp the double layer at the same spot with each width and pull 4 cm
-# towards the fold. Closing, the simulated arm takes what its opening reaches: the 7 mm pinch only the
-# particles of the top layer, the 3 cm grasp both layers.
+# Fold a flat cloth in half (`folded_in_half`), then grasp the double layer at the same spot with each
+# width and pull 4 cm towards the fold (`grasp_layers`, each grasp on its own copy of the folded cloth).
+# Closing, the simulated arm takes what its opening reaches: the 7 mm pinch only the particles of the top
+# layer, the 3 cm grasp both layers.
 
 # %%
-folded = ClothWorld(seed=seed)
-folded.pick_and_place(np.array([-0.11, 0.0]), np.array([0.11, 0.0]), WIDE_GRASP)
-rest_x = folded.topology.rest_xy[:, 0]
-layers = {"top": rest_x < -0.005, "bottom": rest_x > 0.005}  # the folded half lies on the other one
-start = folded.state.copy()
-pick, place = arm.pose.table_to_robot(np.array([0.07, 0.0])), arm.pose.table_to_robot(np.array([0.03, 0.0]))
-grasps = {}
-for name, width in (("narrow", NARROW_GRASP), ("wide", WIDE_GRASP)):
-    w = ClothWorld(seed=seed)
-    w.set_state(start)
-    a = SimulatedArm(w, arm.pose)
-    execute_plan(plan_pick_and_place(pick, place, width, table_z=calibration.table_z, clearance=0.02,
-                                     workspace=a.workspace), a, a.workspace)
-    moved = np.linalg.norm(w.state.positions[:, :2] - start.positions[:, :2], axis=1)
-    grasps[name] = {"width_mm": width * 1000, "taken_top": int(layers["top"][a.last_grasp].sum()),
-                    "taken_bottom": int(layers["bottom"][a.last_grasp].sum()),
-                    "moved_top_mm": float(1000 * moved[layers["top"]].mean()),
-                    "moved_bottom_mm": float(1000 * moved[layers["bottom"]].mean()), "world": w}
-    g = grasps[name]
-    print(f"{name:6s} {g['width_mm']:4.0f} mm: took {g['taken_top']} top / {g['taken_bottom']} bottom particles; "
-          f"mean displacement top {g['moved_top_mm']:5.1f} mm, bottom {g['moved_bottom_mm']:5.1f} mm")
-
-fig, ax = plt.subplots(2, 3, figsize=(13, 6.5))
-panels = (("folded, before", folded), ("after a narrow pinch", grasps["narrow"]["world"]),
-          ("after a wide grasp", grasps["wide"]["world"]))
-for k, (title, w) in enumerate(panels):
-    positions = w.state.positions
-    ax[0, k].imshow(w.camera.crop(w.render(noise=False).rgb)); ax[0, k].set_title(title); ax[0, k].axis("off")
-    for name, colour in (("bottom", "tab:blue"), ("top", "tab:red")):
-        sel = layers[name]
-        ax[1, k].scatter(positions[sel, 0] * 100, positions[sel, 2] * 1000, s=3, c=colour, label=f"{name} layer")
-    ax[1, k].set_xlabel("table x (cm)"); ax[1, k].set_ylabel("height (mm)"); ax[1, k].set_ylim(0, 25)
-ax[1, 0].legend(fontsize=8)
-plt.suptitle("side view: which layer moved"); plt.tight_layout(); plt.show()
+folded, layers = folded_in_half(seed)  # layers: which particles lie in the top and the bottom layer
+grasps = grasp_layers(folded, layers, {"narrow": NARROW_GRASP, "wide": WIDE_GRASP}, pick_xy=(0.07, 0.0),
+                      place_xy=(0.03, 0.0), pose=arm.pose, table_z=calibration.table_z)
+for name, g in grasps.items():
+    print(f"{name:6s} {g.width * 1000:4.0f} mm: took {g.taken['top']} top / {g.taken['bottom']} bottom particles; "
+          f"mean displacement top {g.moved_mm['top']:5.1f} mm, bottom {g.moved_mm['bottom']:5.1f} mm")
+plot_grasp_layers(folded, grasps, layers); plt.show()
 
 # %% [markdown]
 # ## 4. The policy on the simulated arm, closed loop
@@ -286,51 +221,22 @@ print(f"\nISC {summary['isc']:.3f}, best IoU {summary['iou']:.3f} (step {summary
 print(f"{loop_seconds:.0f} s of computing, {arm.elapsed:.0f} s of simulated arm motion")
 
 # %%
-n = len(episode.frames)
-cols = min(n, 8)
-rows = math.ceil(n / cols)
-fig, ax = plt.subplots(rows, cols, figsize=(2.1 * cols, 2.4 * rows), squeeze=False)
-history = episode.history
-for k in range(rows * cols):
-    a = ax[k // cols, k % cols]
-    a.axis("off")
-    if k >= n:
-        continue
-    a.imshow(world.camera.crop(episode.frames[k].rgb))
-    if k < len(episode.steps):  # the action taken from this frame
-        s = episode.steps[k]
-        colour = "cyan" if s.grasp_width < WIDE_GRASP else "yellow"
-        a.annotate("", xy=s.place_uv - (u0, v0), xytext=s.pick_uv - (u0, v0),
-                   arrowprops=dict(arrowstyle="->", color=colour, lw=1.5))
-    a.set_title(f"{k}: c {history[k].coverage:.2f}, IoU {history[k].iou:.2f}", fontsize=8)
-plt.suptitle("the episode: each frame with the action taken from it (yellow wide, cyan narrow)"); plt.show()
-
-fig, ax = plt.subplots(figsize=(6, 3))
-ax.plot([m.coverage for m in history], "o-", label="coverage")
-ax.plot([m.iou for m in history], "s-", label="IoU with goal")
-ax.axhline(0.80, color="gray", ls="--", lw=0.8, label="success IoU")
-ax.set_xlabel("step"); ax.set_ylim(0, 1.1); ax.legend(); plt.show()
+plot_robot_episode(episode, world.camera); plt.show()
+plot_step_metrics(episode.history); plt.show()
 
 # %% [markdown]
-# How much does the robot's execution cost? The same policy, from the same crumpled cloth, with the
-# world's own pick-and-place (exact table points from the depth image, an arc carry, a release just above
-# the surface) instead of calibration, the straight-line primitive and a guarded descent. The policy is
-# deterministic, so differences come from the execution (and from the camera noise it then sees); but a
-# closed loop diverges after the first step that lands differently, so one pair of episodes says little.
-# Over a few seeds neither execution was consistently better (notebook 04 evaluates the policy properly).
+# How much does the robot's execution cost? Beside the arm's episode, the evaluation's own episode
+# (`run_episode`, as notebook 04 runs every method) of the same policy from the same crumpled cloth, with
+# the world's own pick-and-place (exact table points from the depth image, an arc carry, a release just
+# above the surface) instead of calibration, the straight-line primitive and a guarded descent. The policy
+# is deterministic, so differences come from the execution (and from the camera noise it then sees); but
+# a closed loop diverges after the first step that lands differently, so one pair of episodes says little
+# (notebook 04 evaluates the policy properly, over many starts).
 
 # %%
 comparison = None
 if compare_world:
-    ideal = crumpled_world(seed)
-    ideal_history = [ideal.measure(ideal.render(noise=False))]
-    for _ in range(steps):
-        a = policy.act(ideal.render(), ideal.camera)
-        ideal.pick_and_place(a.pick_xy, a.place_xy, a.grasp_width)
-        ideal_history.append(ideal.measure())
-    best, success = episode_success(ideal_history)
-    comparison = {"isc": max(m.coverage for m in ideal_history), "iou": ideal_history[best].iou, "success": success,
-                  "history": [m.to_dict() for m in ideal_history]}
+    comparison = run_episode(spec).to_dict()  # the episode's record: its steps' metrics and actions
     print(f"{'':22s} {'ISC':>6} {'IoU':>6} success")
     print(f"{'simulated arm':22s} {summary['isc']:6.3f} {summary['iou']:6.3f} {summary['success']}")
     print(f"{'world pick_and_place':22s} {comparison['isc']:6.3f} {comparison['iou']:6.3f} {comparison['success']}")
@@ -357,8 +263,8 @@ result = {
                     "map_error_max_mm": float(map_error.max()),
                     "table_z": calibration.table_z},
     "first_plan": plan.to_dict(),
-    "fold_demo": {"iou": flat.measure().iou, "particles_taken": int(fold_arm.last_grasp.size)},
-    "grasps": {k: {f: v for f, v in g.items() if f != "world"} for k, g in grasps.items()},
+    "fold_demo": {"iou": fold_iou, "particles_taken": int(fold.arm.last_grasp.size)},
+    "grasps": {k: g.to_dict() for k, g in grasps.items()},
     "episode": {**summary, "history": [m.to_dict() for m in episode.history],
                 "steps_detail": [s.to_dict() for s in episode.steps], "arm_motion_s": arm.elapsed,
                 "compute_s": loop_seconds},

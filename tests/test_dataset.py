@@ -422,11 +422,36 @@ def test_visuals_draw_headless():
     matplotlib.use("Agg")
     from handfold.dataset.visuals import augmentation_before_after, heatmap_panel, sample_grid
 
+    def shown(ax):  # what an axes shows: its images, and its single-point markers (pick, then place)
+        points = [(float(line.get_xdata()[0]), float(line.get_ydata()[0])) for line in ax.get_lines()
+                  if len(line.get_xdata()) == 1]
+        return [np.asarray(im.get_array()) for im in ax.get_images()], points
+
+    def peak(image):
+        y, x = np.unravel_index(np.argmax(image), image.shape)
+        return (x, y)
+
     depth, mask = _blob()
     samples, _, _ = augment_action(depth, mask, (30, 34), (20, 20), np.random.default_rng(0), AugmentConfig(factor=5))
-    assert sample_grid([depth] * 2, [mask] * 2, [(30, 34)] * 2, [(20, 20)] * 2, ["a", "b"]) is not None
-    assert augmentation_before_after(depth, mask, (30, 34), (20, 20), samples[1:]) is not None
-    assert heatmap_panel(depth, mask, (30, 34), (20, 20), negative_pick=(25, 30)) is not None
+    other = np.flipud(depth)
+    fig = sample_grid([depth, other], [mask, np.flipud(mask)], [(30, 34), (10, 12)], [(20, 20), (40, 44)], ["a", "b"])
+    for ax, image, points in zip(fig.axes, (depth, other), ([(30, 34), (20, 20)], [(10, 12), (40, 44)])):
+        images, markers = shown(ax)
+        np.testing.assert_array_equal(images[0], image)
+        assert markers == points
+    fig = augmentation_before_after(depth, mask, (30, 34), (20, 20), samples[1:])
+    np.testing.assert_array_equal(shown(fig.axes[0])[0][0], depth)
+    assert shown(fig.axes[0])[1] == [(30, 34), (20, 20)]
+    for ax, s in zip(fig.axes[1:], samples[1:]):  # each augmented sample with its own labels
+        images, markers = shown(ax)
+        np.testing.assert_array_equal(images[0], s.depth)
+        np.testing.assert_allclose(markers, [s.pick, s.place])
+    assert len([ax for ax in fig.axes if ax.get_images()]) == len(samples)
+    fig = heatmap_panel(depth, mask, (30, 34), (20, 20), negative_pick=(25, 30))
+    panels = [shown(ax)[0][0] for ax in fig.axes]
+    np.testing.assert_array_equal(panels[0], depth)
+    assert [peak(panels[k]) for k in (1, 2, 3)] == [(30, 34), (20, 20), (25, 30)]  # pick, place, negative pick
+    assert not panels[4].any()  # a negative's target is all zeros
 
 
 def test_load_or_build_builds_once_then_loads_what_is_there(tmp_path):

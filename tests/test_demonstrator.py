@@ -70,8 +70,7 @@ def test_demonstrator_smooths_and_folds_a_crumpled_cloth_without_touching_the_wo
             break
         assert np.array_equal(world.state.positions, before)
         world.pick_and_place(action.pick, action.place, action.grasp_width)
-        demo.actions_taken += 1
-        demo.phase = {"fold1": "fold2", "fold2": "done"}.get(action.phase, demo.phase)
+        demo.advance(action)
         phases.append(action.phase)
         history.append(world.measure())
     assert phases[-2:] == ["fold1", "fold2"] and len(phases) <= 15
@@ -98,9 +97,9 @@ def test_preview_and_measure_take_a_cloth_other_than_the_worlds(world_factory):
     assert world.measure() == seen
 
 
-def test_demonstrator_folds_an_imperfect_cloth_from_its_best_corner(world_factory):
-    # a flat cloth with one corner flap folded over: coverage under the smooth threshold, and only
-    # two actions left, so the demonstrator must fold now and choose the corner to start from
+def test_demonstrator_folds_an_imperfect_cloth_with_its_last_two_actions(world_factory):
+    """A flat cloth with one corner flap folded over (coverage under the smooth threshold) and only
+    two actions: the demonstrator folds at once, and its two folds make the goal triangle."""
     world = world_factory(6)
     world.set_state(world.sim.flat_state((0.0, 0.0), 0.5))
     pos = world.state.positions
@@ -109,18 +108,13 @@ def test_demonstrator_folds_an_imperfect_cloth_from_its_best_corner(world_factor
     world.pick_and_place(corner, corner + 0.1 * towards / np.linalg.norm(towards))
     demo = ScriptedDemonstrator(world, seed=6, max_actions=2)
     assert demo.coverage(world.state) < demo.smooth_coverage
-    first = demo.next_action()
-    assert first.phase == "fold1" and demo._planned_fold2 is not None
-    planned_cloth, planned_second = demo._planned_fold2
-    # the plan is what the world then does: the first fold lands as previewed, the second is replayed
-    world.pick_and_place(first.pick, first.place, first.grasp_width)
-    assert np.array_equal(world.state.positions, planned_cloth)
-    demo.actions_taken, demo.phase = 1, "fold2"
-    assert demo.next_action() is planned_second
     history = [world.measure()]
-    world.pick_and_place(planned_second.pick, planned_second.place, planned_second.grasp_width)
-    history.append(world.measure())
-    assert history[-1].folded and history[-1].iou >= 0.8
+    phases = []
+    while (action := demo.step()) is not None:
+        phases.append(action.phase)
+        history.append(world.measure())
+    assert phases == ["fold1", "fold2"] and demo.done()
+    assert not history[0].folded and history[-1].folded and history[-1].iou >= 0.8
 
 
 def _tuck_under(world, depth: float):
@@ -170,30 +164,36 @@ def test_flat_fits_finds_the_square_of_a_flap_lying_under_the_cloth(world_factor
     assert np.abs(across).max() > cfg.table.half >= np.abs(fits[1][1]).max()
 
 
+def _act(world, demo):
+    """The demonstrator's next action, executed on its world and counted."""
+    action = demo.next_action()
+    world.pick_and_place(action.pick, action.place, action.grasp_width)
+    demo.advance(action)
+    return action
+
+
 def test_demonstrator_frees_a_tucked_corner_in_two_planned_moves(world_factory):
+    """No single pull frees a tucked flap; the demonstrator first folds the covering layer back
+    (losing coverage: no greedy smoother would), which brings the flap up on top, then pulls it out."""
     world = _tucked_world(world_factory)
     demo = ScriptedDemonstrator(world, seed=8)
     before = demo.coverage(world.state)
-    assert before < 0.95
-    # no single pull frees the flap: the best one previewed gains little
-    first = demo.next_action()
-    assert first.phase == "smooth" and demo._planned_smooth is not None
-    planned_cloth, planned_second = demo._planned_smooth
-    world.pick_and_place(first.pick, first.place, first.grasp_width)
-    demo.actions_taken += 1
-    assert np.array_equal(world.state.positions, planned_cloth)
-    # folding the covering layer back brings the flap up on top, then it is pulled out
-    assert demo.next_action() is planned_second and demo._planned_smooth is None
-    world.pick_and_place(planned_second.pick, planned_second.place, planned_second.grasp_width)
-    assert demo.coverage(world.state) >= 0.95 > before
+    assert _act(world, demo).phase == "smooth"
+    between = demo.coverage(world.state)
+    assert _act(world, demo).phase == "smooth"
+    assert demo.coverage(world.state) >= 0.95 > before > between
 
 
 def test_a_planned_second_move_is_not_replayed_on_another_cloth(world_factory):
-    world = _tucked_world(world_factory)
-    demo = ScriptedDemonstrator(world, seed=8)
-    first = demo.next_action()
-    planned_second = demo._planned_smooth[1]
-    # the cloth does not land as planned (another move was made): the demonstrator looks afresh
-    world.pick_and_place(first.pick, first.place + 0.02, first.grasp_width)
-    demo.actions_taken += 1
-    assert demo.next_action() is not planned_second
+    """Two demonstrators of one seed plan the same two moves on the same tucked cloth. Where the
+    first move lands as planned, the second follows the plan (the test above: the pair frees the
+    flap); where another move was made instead, the demonstrator looks afresh and moves elsewhere."""
+    planned, other = _tucked_world(world_factory), _tucked_world(world_factory)
+    demo, twin = ScriptedDemonstrator(planned, seed=8), ScriptedDemonstrator(other, seed=8)
+    first = _act(planned, demo)
+    also = twin.next_action()
+    assert np.array_equal(also.pick, first.pick) and np.array_equal(also.place, first.place)
+    other.pick_and_place(first.pick, first.place + 0.02, first.grasp_width)
+    twin.advance(also)
+    replayed, afresh = demo.next_action(), twin.next_action()
+    assert not (np.allclose(afresh.pick, replayed.pick) and np.allclose(afresh.place, replayed.place))

@@ -114,9 +114,6 @@ def test_human_pick_takes_the_demonstrators_pick_and_the_networks_place(tmp_path
     assert first["human_place_xy"] == intended["place_xy"]  # the same plan, on the same cloth
     assert np.linalg.norm(np.subtract(first["pick_xy"], intended["pick_xy"])) < 0.02  # seen through the camera
     assert first["pick_snap_px"] < 3.0
-    # the place executed is the (untrained) network's, not the demonstrator's
-    assert np.linalg.norm(np.subtract(first["place_xy"], intended["place_xy"])) > 0.02
-    assert record.steps[1].coverage != pytest.approx(human.steps[1].coverage, abs=1e-3)
     rows = human_pick_rows(Evaluation("human_pick", "smooth", [record], 1, (0,), 3))
     assert [(r["phase"], r["actions"]) for r in rows] == [("fold1", 1), ("fold2", 1)]
     gap = np.linalg.norm(np.subtract(first["place_px"], first["human_place_px"]))
@@ -124,6 +121,25 @@ def test_human_pick_takes_the_demonstrators_pick_and_the_networks_place(tmp_path
     assert format_human_pick_rows(rows).count("\n") == 3
     with pytest.raises(ValueError, match="human_pick"):
         human_pick_rows(Evaluation("human", "smooth", [human], 1, (0,), 3))
+
+
+def test_human_pick_executes_the_networks_place_for_the_demonstrators_pick(tmp_path):
+    """What human_pick records and executes is the network's place for the demonstrator's pick, on
+    the very frame the actor rendered, not the demonstrator's own place (which, for this untrained
+    network, lies far from the network's)."""
+    from handfold.dataset import observe_frame
+
+    world = ClothWorld(seed=0)
+    world.set_state(initial_state(world, "smooth", 0, 0))
+    seen = CameraOnlyWorld(world)
+    checkpoint = _checkpoint(tmp_path, "picktoplace")
+    executed = make_actor("human_pick", seen, 0, 3, checkpoint).act(seen)
+    assert len(seen.frames) == 1
+    network = load_policy("human_pick", checkpoint).place_given(observe_frame(seen.frames[0], world.camera),
+                                                                executed["pick_px"])
+    assert executed["place_px"] == network.place.tolist() and executed["pick_px"] == network.pick.tolist()
+    assert np.linalg.norm(np.subtract(executed["place_px"], executed["human_place_px"])) > 3
+    assert seen.executed == [(executed["pick_xy"], executed["place_xy"], executed["grasp_width"])]
 
 
 def test_same_seeds_give_the_same_json_serial_and_parallel(tmp_path):
@@ -136,6 +152,15 @@ def test_same_seeds_give_the_same_json_serial_and_parallel(tmp_path):
     assert first == again == parallel
     other = [r.to_dict() for r in run_episodes(episode_specs("random", "full", 1, [0, 2], 2, seed=8), 1, False)]
     assert other != first[:2]
+
+
+def test_every_method_has_a_place_in_the_pools_order():
+    """`run_episodes` starts the slowest methods first; a method missing from that order would stop
+    every evaluation that runs it."""
+    from handfold.evaluation.methods import METHODS
+    from handfold.evaluation.protocol import SLOWEST_FIRST
+
+    assert sorted(SLOWEST_FIRST) == sorted(METHODS)
 
 
 # ------------------------------------------------------------ bad inputs
@@ -255,20 +280,75 @@ def test_protocol_json_round_trip_and_figures(tmp_path):
     assert success.success and not failure.success
     human = _record("human", 0, 0, True)
     assert figures.success_and_failure(records[1:], fallback=[human]) == (human, records[1])
-    figures.plot_episode_metrics([success, failure])
-    figures.plot_gallery(results)
+    fig = figures.plot_episode_metrics([success, failure])
+    for ax, e in zip(fig.axes, (success, failure), strict=True):  # one row per episode, its own curves
+        curves = [list(line.get_ydata()) for line in ax.get_lines()]
+        assert [s.coverage for s in e.steps] in curves and [s.iou for s in e.steps] in curves
+        assert any(list(line.get_xdata()) == [e.best_step] * 2 for line in ax.get_lines())
+        assert ("success" if e.success else "failure") in ax.get_title()
+    fig = figures.plot_gallery(results)
+    for row, method in enumerate(("human", "random")):  # each method's best episode: start, then best
+        best = figures.best_episode(results["smooth"][method])
+        start, end = fig.axes[2 * row:2 * row + 2]
+        np.testing.assert_array_equal(_images(start)[0], best.images["initial"])
+        np.testing.assert_array_equal(_images(end)[0], best.images["best"])
     fig = figures.plot_coverage_curves(results["smooth"])
     assert [len(ax.lines) for ax in fig.axes] == [2, 2]  # one episode and the 0.9 line per method
     with pytest.raises(ValueError, match="no evaluation"):
         figures.plot_coverage_curves({})
     world = ClothWorld(seed=0)
+    held = world.state.positions.copy()
     policies = {m: load_policy(m, _checkpoint(tmp_path, m)) for m in ("pickplace", "picktoplace")}
-    examples = figures.first_fold_examples(world, [initial_state(world, "smooth", 0, 0)], policies)
-    assert 0.0 <= examples[0]["pickplace"]["fold_iou"] <= 1.0
+    start = initial_state(world, "smooth", 0, 0)
+    examples = figures.first_fold_examples(world, [start], policies)
+    np.testing.assert_array_equal(world.state.positions, held)  # the world's own cloth is left alone
     ex = examples[0]
-    figures.plot_correspondence(ex["observation"], ex["pickplace"]["action"].decision,
-                                ex["picktoplace"]["action"].decision, 0.5, 0.9)
+    world.set_state(start)
+    for m in policies:  # each policy's fold IoU is that of its own action on this start
+        action = ex[m]["action"]
+        assert ex[m]["fold_iou"] == pytest.approx(figures.first_fold_iou(world, action.pick_xy, action.place_xy,
+                                                                         action.grasp_width))
+    b, o = ex["pickplace"]["action"].decision, ex["picktoplace"]["action"].decision
+    fig = figures.plot_correspondence(ex["observation"], b, o, 0.5, 0.9)
+    shown = [(ax, _images(ax)[1], _markers(ax)) for ax in fig.axes]  # each panel: the mask, then its map
+    expected = [(b.pick_scores, [b.pick]), (b.place_map, [b.place]), (ex["observation"].depth, [b.pick, b.place]),
+                (o.pick_scores, [o.pick]), (o.place_map, [o.pick, o.place]),
+                (ex["observation"].depth, [o.pick, o.place])]
+    for (ax, image, markers), (data, points) in zip(shown, expected, strict=True):
+        np.testing.assert_array_equal(np.ma.getdata(image), data)
+        assert markers == [tuple(float(v) for v in p) for p in points]
+        np.testing.assert_array_equal(_images(ax)[0], np.where(ex["observation"].mask, 0.25, 0.0))
+    assert "0.50" in fig.axes[2].get_title() and "0.90" in fig.axes[5].get_title()
     plt.close("all")
+
+
+def _images(ax) -> list[np.ndarray]:
+    """The arrays an axes shows with imshow, in drawing order."""
+    return [im.get_array() for im in ax.get_images()]
+
+
+def _markers(ax) -> list[tuple[float, float]]:
+    """The single-point markers drawn on an axes, in drawing order."""
+    return [(float(line.get_xdata()[0]), float(line.get_ydata()[0])) for line in ax.get_lines()
+            if len(line.get_xdata()) == 1]
+
+
+def test_first_fold_iou_ranks_the_ideal_first_fold_above_lesser_ones(world_factory):
+    """A corner laid on the opposite corner makes the big triangle; onto a neighbouring corner, or
+    half-way, it does not; the world's cloth is left as it was."""
+    from handfold.evaluation.figures import first_fold_iou
+    from handfold.world import WIDE_GRASP
+
+    world = world_factory(0)
+    world.set_state(initial_state(world, "smooth", 0, 0))
+    before = world.state.positions.copy()
+    a, b, c, _ = world.topology.corners()
+    corner = before[[a, b, c], :2]
+    ideal = first_fold_iou(world, corner[0], corner[2], WIDE_GRASP)
+    beside = first_fold_iou(world, corner[0], corner[1], WIDE_GRASP)
+    halfway = first_fold_iou(world, corner[0], (corner[0] + corner[2]) / 2, WIDE_GRASP)
+    assert ideal > 0.9 > 0.8 > beside > halfway
+    np.testing.assert_array_equal(world.state.positions, before)
 
 
 def test_protocol_runs_per_task():
@@ -353,16 +433,16 @@ def test_place_given_pick_rows_and_their_summary(tmp_path):
     from handfold.dataset import AugmentConfig, DatasetConfig, build_dataset, load_dataset
     from handfold.evaluation import figures
     from handfold.models import load_checkpoint
-    from handfold.policy import Policy
+    from handfold.policy import ExhaustiveSearch, PickToPlacePolicy
 
-    files = sorted(Path("data/episodes").glob("*.json"))[:3]
+    files = sorted(EPISODES.glob("*.json"))[:3]
     build_dataset(files, tmp_path / "ds", DatasetConfig(validation=1, augment=AugmentConfig(factor=2)), progress=False)
     ckpt = _checkpoint(tmp_path, "picktoplace")
     with pytest.warns(UserWarning, match="content hash"):  # an untrained checkpoint knows no dataset
         rows = place_given_pick(ckpt, tmp_path / "ds", pickplace=_checkpoint(tmp_path, "pickplace"), progress=False)
     stored = load_dataset(tmp_path / "ds")
     assert len(rows) == stored.manifest["counts"]["train"]["actions"] + stored.manifest["counts"]["validation"]["actions"]
-    policy = Policy(load_checkpoint(ckpt, "picktoplace")[0], search="exhaustive")
+    policy = PickToPlacePolicy(load_checkpoint(ckpt, "picktoplace")[0], ExhaustiveSearch())
     lengths = {e["name"]: e["steps"] for e in stored.manifest["episodes"]}
     for r in rows:
         arrays = stored[r["split"]]
@@ -426,3 +506,85 @@ def test_human_is_the_seeing_demonstrator_and_the_oracle_the_privileged_planner(
         assert [s.action["phase"] for s in record.steps[1:]] == ["fold1", "fold2"]
         assert record.stopped == "the method finished after 2 actions"
         assert record.success and record.iou >= 0.8
+
+
+# ------------------------------------------------------- what a method may see
+class CameraOnlyWorld:
+    """A ClothWorld as a camera-based method may use it: rendered frames (kept in `frames`), the
+    camera model, the configuration (table and cloth sizes) and pick-and-place (kept in `executed`).
+    Reading anything else (the particles, the simulator, the privileged metrics) fails the test."""
+
+    ALLOWED = ("camera", "config")
+
+    def __init__(self, world: ClothWorld) -> None:
+        self._world = world
+        self.frames = []
+        self.executed = []
+
+    def render(self, noise: bool = True):
+        frame = self._world.render(noise)
+        self.frames.append(frame)
+        return frame
+
+    def pick_and_place(self, pick_xy, place_xy, grasp_width, *args, **kwargs):
+        self.executed.append((np.asarray(pick_xy).tolist(), np.asarray(place_xy).tolist(), float(grasp_width)))
+        return self._world.pick_and_place(pick_xy, place_xy, grasp_width, *args, **kwargs)
+
+    def __getattr__(self, name):
+        if name in self.ALLOWED:
+            return getattr(self._world, name)
+        raise AssertionError(f"a camera-based method read world.{name}")
+
+
+@pytest.mark.parametrize("method", ["picktoplace", "pickplace", "human_pick", "random", "human"])
+def test_camera_based_methods_never_read_the_worlds_state(tmp_path, method):
+    """The learned methods (and Random and Human) decide from a rendered frame and the camera only:
+    made and run on a world that refuses every other read, they look, act, and execute what they
+    report."""
+    from handfold.evaluation.methods import LEARNED_METHODS
+
+    world = ClothWorld(seed=0)
+    world.set_state(initial_state(world, "smooth", 0, 0))
+    seen = CameraOnlyWorld(world)
+    checkpoint = _checkpoint(tmp_path, LEARNED_METHODS[method]) if method in LEARNED_METHODS else None
+    record = make_actor(method, seen, 0, 2, checkpoint).act(seen)
+    assert len(seen.frames) >= 1
+    assert seen.executed == [(record["pick_xy"], record["place_xy"], record["grasp_width"])]
+
+
+def test_the_guard_stops_a_method_that_reads_the_particles():
+    """The privileged planner reads the cloth's particles: the guard above must refuse it."""
+    world = ClothWorld(seed=0)
+    with pytest.raises(AssertionError, match="read world"):
+        make_actor("oracle", CameraOnlyWorld(world), 0, 2).act(CameraOnlyWorld(world))
+
+
+def test_training_and_evaluation_seeds_are_disjoint(monkeypatch, world_factory):
+    """No evaluation start (any configuration and run of the full task, any held-out run) is
+    crumpled from the seed of a demonstration the shipped networks were trained on."""
+    import handfold.evaluation.protocol as protocol
+    import handfold.world.initial as initial
+
+    trained = set()
+    for path in sorted(EPISODES.glob("*.json")):  # the episodes the shipped checkpoints were built from
+        recording = EPISODES.parent.parent / json.loads(path.read_text())["recording"]
+        trained.add(json.loads((recording / "recording.json").read_text())["source"]["seed"])
+    assert len(trained) == 15
+    assert trained == {e["seed"] for e in json.loads((RECORDINGS / "index.json").read_text())["episodes"]}
+
+    used = []
+    world = world_factory(0)
+
+    def seen_crumple(world, seed, recrumple=None):
+        used.append(int(seed))
+        return world.sim.flat_state()
+
+    monkeypatch.setattr(initial, "crumpled", seen_crumple)
+    monkeypatch.setattr(protocol, "crumpled", seen_crumple)
+    for configuration in range(3):
+        for run in range(10):
+            initial_state(world, "full", configuration, run)
+    for run in range(100):
+        initial_state(world, "heldout", 0, run)
+    assert len(used) == 3 * 10 + 100 and len(set(used)) == 3 + 100  # every start went through a crumple
+    assert trained.isdisjoint(used), sorted(trained & set(used))

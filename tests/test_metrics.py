@@ -1,10 +1,8 @@
-import math
-
 import numpy as np
 import pytest
 
 from handfold.world import WIDE_GRASP, best_iou, corners_met, coverage, goal_polygons, is_success
-from handfold.world.metrics import SUCCESS_IOU, rasterize
+from handfold.world.metrics import SUCCESS_IOU, fold_polygons, rasterize
 
 PIXEL = 0.0025
 SHAPE = (160, 160)
@@ -67,7 +65,16 @@ def test_success_needs_a_small_folded_silhouette():
     assert not is_success(0.9, 0.6, True)
     assert not is_success(0.79, 0.26, True)
     assert not is_success(0.9, 0.26, False)  # a crumpled heap with a triangle's outline
-    assert math.isclose(SUCCESS_IOU, 0.80)
+    assert is_success(SUCCESS_IOU, 0.26, True) and not is_success(np.nextafter(SUCCESS_IOU, 0.0), 0.26, True)
+
+
+def test_no_single_fold_reaches_the_success_iou():
+    """The ideal first fold (the big triangle) must fail on IoU alone, however well it is aligned:
+    a threshold at or below its IoU would count a cloth folded once as a success."""
+    w = 0.11
+    square = np.array([[-w, -w], [w, -w], [w, w], [-w, w]])
+    once = rasterize(fold_polygons([square], square[0], square[2]), SHAPE, PIXEL, 0.3)
+    assert best_iou(once, goal_polygons(), PIXEL).iou < SUCCESS_IOU
 
 
 def test_corners_met_needs_both_pairs():

@@ -1,6 +1,7 @@
 """Every course notebook runs headless with small parameters (papermill), as CI runs them."""
 
 import json
+import math
 from pathlib import Path
 
 import pytest
@@ -58,7 +59,138 @@ def test_notebook_runs_headless(path, tmp_path):
     papermill.execute_notebook(str(path), str(tmp_path / path.name), parameters=params,
                                kernel_name="python3", cwd=str(path.parent), progress_bar=False,
                                execution_timeout=900)
-    assert any(tmp_path.glob("*.json")), "the notebook should write its documented output file"
+    name, check = OUTPUT_CHECKS[path.name]
+    check(json.loads((tmp_path / name).read_text()), params, tmp_path)
+
+
+# ------------------------------------------------- what each notebook's JSON promises
+def _episode_metrics(doc: dict, steps: list[dict]) -> None:
+    """An episode summary's ISC, best IoU and success are those of its per-step metrics."""
+    from handfold.world import is_success
+
+    assert doc["isc"] == max(s["coverage"] for s in steps)
+    best = max(range(len(steps)), key=lambda k: (steps[k]["iou"], -k))
+    assert doc["best_iou"] == steps[best]["iou"]
+    assert doc["success"] == is_success(steps[best]["iou"], steps[best]["coverage"], steps[best]["folded"])
+
+
+def _check_cloth_world(doc: dict, params: dict, out: Path) -> None:
+    """00: the privileged demonstrator's episode and the seeing one's, from the crumpled `seed`."""
+    assert doc["seed"] == params["seed"]
+    assert 1 <= doc["actions"] <= params["max_actions"] and len(doc["episode_actions"]) == doc["actions"]
+    assert len(doc["steps"]) == doc["actions"] + 1
+    _episode_metrics(doc, doc["steps"])
+    phases = [a["phase"] for a in doc["episode_actions"]]
+    assert set(phases) <= {"smooth", "fold1", "fold2"} and (not doc["success"] or phases[-2:] == ["fold1", "fold2"])
+    seeing = doc["seeing"]
+    assert 1 <= seeing["actions"] <= params["max_actions"] and len(seeing["steps"]) == seeing["actions"] + 1
+    _episode_metrics(seeing, seeing["steps"])
+
+
+def _check_hand_tracking(doc: dict, params: dict, out: Path) -> None:
+    """01: the tracked episode (written beside it) of the first `max_frames` frames, scored against
+    the recording's ground truth."""
+    from handfold.tracking import Episode
+
+    assert doc["frames"] == params["max_frames"]
+    assert doc["actions"] == len(Episode.load(out / "01_episode.json").steps) >= 1
+    assert 1 <= doc["matched"] <= min(doc["actions"], doc["true_actions_in_frames"])
+    assert 0 <= doc["pick_cm_median"] < 3 and 0 <= doc["place_cm_median"] < 3  # a tracked pinch lands near the true one
+
+
+def _check_building_the_dataset(doc: dict, params: dict, out: Path) -> None:
+    """02: the dataset built from the first `max_episodes` episodes, split by episode, each action
+    augmented `augment_factor` times; the summary is the stored dataset's."""
+    from handfold.dataset import HEATMAP_SIGMA, load_dataset
+
+    assert doc["episodes"] == params["max_episodes"]
+    assert doc["validation"]["episodes"] == params["validation"]
+    assert doc["train"]["episodes"] == params["max_episodes"] - params["validation"]
+    data = load_dataset(doc["dataset"])
+    assert data.manifest["content_sha256"] == doc["content_sha256"] and Path(doc["dataset"]) == out / "dataset"
+    for split in ("train", "validation"):
+        assert doc[split]["samples"] == doc[split]["actions"] * params["augment_factor"] == len(data[split]["pick"])
+    assert doc["heatmap_sigma"] == HEATMAP_SIGMA
+
+
+def _check_training(doc: dict, params: dict, out: Path) -> None:
+    """03: the network trained here (its checkpoint, its config, its steps) and the example decision
+    and validation choices of the checkpoint shown."""
+    from handfold.models import load_checkpoint
+
+    assert doc["steps"] == params["steps"] and math.isfinite(doc["final_loss"]) and doc["final_loss"] > 0
+    assert {k: doc["model"][k] for k in ("architecture", "width", "depth")} == \
+        {"architecture": "picktoplace", "width": params["width"], "depth": params["depth"]}
+    model, _ = load_checkpoint(doc["checkpoint"], architecture="picktoplace")
+    assert model.config.width == params["width"] and model.config.depth == params["depth"]
+    assert Path(doc["checkpoint"]).parent == out
+    size = model.config.image_size
+    assert all(0 <= v < size for v in doc["example"]["pick"] + doc["example"]["place"])
+    errors = doc["validation_examples_squared_error"]
+    assert len(errors) == 8 and all(e >= 0 for e in errors)
+
+
+def _check_baseline_comparison(doc: dict, params: dict, out: Path) -> None:
+    """04: every method on every task with the runs asked for, a table per task, the verdicts and
+    the diagnostics the parameters asked for."""
+    from handfold.evaluation import PAPER_METHODS, Evaluation
+
+    assert doc["format"] == "handfold-evaluation-protocol"
+    assert {k: doc["parameters"][k] for k in ("runs", "smooth_runs", "heldout_runs", "steps", "configurations")} == \
+        {k: params[k] for k in ("runs", "smooth_runs", "heldout_runs", "steps", "configurations")}
+    tasks = doc["parameters"]["tasks"]
+    assert set(doc["tables"]) == set(doc["verdicts"]) == set(tasks) == {"full", "smooth", "heldout"}
+    runs = {"full": params["runs"] * len(params["configurations"]), "smooth": params["smooth_runs"],
+            "heldout": params["heldout_runs"]}
+    evaluations = [Evaluation.from_dict(e) for e in doc["evaluations"]]
+    assert sorted((e.task, e.method) for e in evaluations) == sorted((t, m) for t in tasks for m in PAPER_METHODS)
+    for e in evaluations:
+        assert len(e.records) == runs[e.task]
+        assert all(len(r.steps) <= params["steps"] + 1 for r in e.records)
+        assert all(row["episodes"] == runs[e.task] for row in doc["tables"][e.task]
+                   if row["method"] == e.method and row["configuration"] == "mean")
+    assert doc["human_pick"]["episodes"] == params["human_pick_runs"] * len(params["configurations"])
+    assert set(doc["first_fold_iou"]) == {"picktoplace", "pickplace"}
+    assert all(len(v) == max(params["runs"], 3) and all(0 < x <= 1 for x in v) for v in doc["first_fold_iou"].values())
+
+
+def _check_robot_deployment(doc: dict, params: dict, out: Path) -> None:
+    """05: the calibration (and its file), the first plan, the two grasps' layers, and the closed-loop
+    episode of at most `steps` steps with its metrics."""
+    from handfold.robot import Calibration
+
+    calibration = doc["calibration"]
+    residuals = calibration["residuals_mm"]
+    assert calibration["points"] == len(residuals) == params["calibration_grid"] ** 2
+    assert calibration["rms_mm"] == pytest.approx(math.sqrt(sum(r * r for r in residuals) / len(residuals)))
+    assert calibration["max_mm"] == pytest.approx(max(residuals))
+    assert Calibration.load(calibration["file"]).residuals_mm.tolist() == pytest.approx(residuals)
+    assert calibration["map_error_rms_mm"] < 2.0  # 1 px clicks give a map good to about a millimetre
+    assert [w["name"] for w in doc["first_plan"]["waypoints"]][:3] == ["above pick", "turn wrist",
+                                                                       "descend to contact"]
+    narrow, wide = doc["grasps"]["narrow"], doc["grasps"]["wide"]
+    assert narrow["taken_top"] > 0 == narrow["taken_bottom"] and wide["taken_top"] > 0 < wide["taken_bottom"]
+    episode = doc["episode"]
+    assert 1 <= episode["steps"] <= params["steps"] and len(episode["steps_detail"]) == episode["steps"]
+    assert len(episode["history"]) == episode["steps"] + 1
+    assert episode["isc"] == max(m["coverage"] for m in episode["history"])
+    assert episode["iou"] == episode["history"][episode["best_step"]]["iou"]
+    assert doc["world_execution"] is None  # not asked for (compare_world False)
+
+
+#: Each notebook's output file and what it must hold.
+OUTPUT_CHECKS = {
+    "00_the_cloth_world.ipynb": ("00_cloth_world.json", _check_cloth_world),
+    "01_hand_tracking.ipynb": ("01_hand_tracking.json", _check_hand_tracking),
+    "02_building_the_dataset.ipynb": ("02_building_the_dataset.json", _check_building_the_dataset),
+    "03_pick_conditioned_training.ipynb": ("03_pick_conditioned_training.json", _check_training),
+    "04_baseline_comparison.ipynb": ("04_baseline_comparison.json", _check_baseline_comparison),
+    "05_robot_deployment.ipynb": ("05_robot_deployment.json", _check_robot_deployment),
+}
+
+
+def test_every_notebook_has_its_output_checked():
+    assert sorted(OUTPUT_CHECKS) == sorted(p.name for p in NOTEBOOKS) == sorted(CI_PARAMETERS)
 
 
 def _one_cell_course(folder: Path, name: str, parameters: str, body: str) -> Path:

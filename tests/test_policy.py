@@ -7,7 +7,8 @@ import pytest
 import torch
 
 from handfold.models import ModelConfig, PickPlace, build_model, load_checkpoint
-from handfold.policy import PickPlacePolicy, Policy, candidate_picks, make_policy, naive_decide
+from handfold.policy import (CoarseToFineSearch, ExhaustiveSearch, PickPlacePolicy, PickToPlacePolicy, candidate_picks,
+                             make_policy, naive_decide)
 
 
 def _random_model(seed, skips=False):
@@ -33,7 +34,7 @@ def test_batched_policy_matches_naive_evaluation(seed, skips):
     depth, mask = _cloth(seed)
     naive = naive_decide(model, depth, mask)
     for batch_size, channels_last in ((7, False), (1024, True)):
-        fast = Policy(model, batch_size=batch_size, channels_last=channels_last, search="exhaustive").decide(depth, mask)
+        fast = PickToPlacePolicy(model, ExhaustiveSearch(), batch_size=batch_size, channels_last=channels_last).decide(depth, mask)
         assert np.array_equal(fast.pick, naive.pick) and np.array_equal(fast.place, naive.place)
         np.testing.assert_allclose(fast.pick_scores, naive.pick_scores, rtol=1e-5, atol=1e-6)
         np.testing.assert_allclose(fast.place_map, naive.place_map, rtol=1e-5, atol=1e-6)
@@ -42,7 +43,7 @@ def test_batched_policy_matches_naive_evaluation(seed, skips):
 def test_decision_covers_every_mask_pixel():
     model = _random_model(3)
     depth, mask = _cloth(3)
-    d = Policy(model, search="exhaustive").decide(depth, mask)
+    d = PickToPlacePolicy(model, ExhaustiveSearch()).decide(depth, mask)
     assert np.array_equal(np.isfinite(d.pick_scores), mask)
     assert mask[d.pick[1], d.pick[0]]
     assert d.score == pytest.approx(float(np.nanmax(d.pick_scores)))
@@ -56,13 +57,13 @@ def _box_problem(seed: int):
     mask = np.zeros((64, 64), bool)
     mask[14:44, 18:50] = True
     depth = (rng.random((64, 64)) * 0.4 * mask).astype(np.float32)
-    return model, depth, mask, Policy(model, search="exhaustive").decide(depth, mask)
+    return model, depth, mask, PickToPlacePolicy(model, ExhaustiveSearch()).decide(depth, mask)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 4])
 def test_coarse_to_fine_returns_an_exactly_scored_local_maximum(seed):
     model, depth, mask, exact = _box_problem(seed)
-    fast = Policy(model, batch_size=16, refine_top=4, screen="float32").decide(depth, mask)
+    fast = PickToPlacePolicy(model, CoarseToFineSearch(refine_top=4, screen="float32"), batch_size=16).decide(depth, mask)
     x, y = fast.pick
     scored = np.isfinite(fast.pick_scores)
     assert mask[y, x] and scored.sum() < 0.5 * mask.sum()  # far fewer evaluations than exhaustive
@@ -82,8 +83,7 @@ def test_bfloat16_screening_returns_an_exact_float32_local_maximum(seed):
     """Screened in bfloat16, the search still returns a pick whose score, place and place map are
     float32-exact, and that no full-resolution neighbour beats in float32."""
     model, depth, mask, exact = _box_problem(seed)
-    policy = Policy(model, batch_size=16, refine_top=4, screen="bfloat16", verify_top=4)
-    assert policy.screen == "bfloat16"
+    policy = PickToPlacePolicy(model, CoarseToFineSearch(refine_top=4, screen="bfloat16", verify_top=4), batch_size=16)
     fast = policy.decide(depth, mask)
     x, y = fast.pick
     assert mask[y, x]
@@ -96,15 +96,25 @@ def test_bfloat16_screening_returns_an_exact_float32_local_maximum(seed):
     np.testing.assert_allclose(fast.pick_scores[scored], exact.pick_scores[scored], atol=0.05)
 
 
-def test_screen_is_chosen_by_the_hardware():
-    from handfold.policy import bfloat16_is_fast
+def test_screen_is_chosen_by_the_hardware(monkeypatch):
+    """"auto" screens in bfloat16 where the CPU has native bfloat16 units and in float32 elsewhere
+    (an explicit screen is kept); either way the default policy returns a float32-exact local maximum."""
+    import handfold.policy as policy_module
 
-    model = _random_model(0)
-    assert Policy(model).screen == ("bfloat16" if bfloat16_is_fast(torch.device("cpu")) else "float32")
+    cpu = torch.device("cpu")
+    model, depth, mask, exact = _box_problem(0)
+    for fast, auto in ((True, "bfloat16"), (False, "float32")):
+        monkeypatch.setattr(policy_module, "bfloat16_is_fast", lambda device, fast=fast: fast)
+        assert CoarseToFineSearch().precision(cpu) == auto
+        assert CoarseToFineSearch(screen="float32").precision(cpu) == "float32"
+        d = PickToPlacePolicy(model).decide(depth, mask)
+        x, y = d.pick
+        assert d.score == pytest.approx(float(exact.pick_scores[y, x]), rel=1e-5, abs=1e-6)
+        assert d.score >= np.nanmax(exact.pick_scores[y - 1:y + 2, x - 1:x + 2]) - 1e-6
     with pytest.raises(ValueError, match="screen"):
-        Policy(model, screen="float16")
+        CoarseToFineSearch(screen="float16")
     with pytest.raises(ValueError, match="edge_band"):
-        Policy(model, edge_band=0)
+        CoarseToFineSearch(edge_band=0)
 
 
 def test_coarse_to_fine_finds_the_peak_of_a_smooth_score():
@@ -129,7 +139,7 @@ def test_coarse_to_fine_finds_the_peak_of_a_smooth_score():
     mask = np.zeros((64, 64), bool)
     mask[10:50, 12:52] = True
     for screen in ("float32", "bfloat16"):
-        d = Policy(model, refine_top=1, screen=screen).decide(mask.astype(np.float32), mask)
+        d = PickToPlacePolicy(model, CoarseToFineSearch(refine_top=1, screen=screen)).decide(mask.astype(np.float32), mask)
         assert tuple(d.pick) == (37, 22) and tuple(d.place) == (10, 10)
         assert np.isfinite(d.pick_scores).sum() < 0.45 * mask.sum()
 
@@ -144,17 +154,17 @@ def test_stride_subsamples_candidates():
 
 def test_empty_mask_is_refused():
     with pytest.raises(ValueError, match="empty"):
-        Policy(_random_model(0)).decide(np.zeros((64, 64), np.float32), np.zeros((64, 64), bool))
+        PickToPlacePolicy(_random_model(0)).decide(np.zeros((64, 64), np.float32), np.zeros((64, 64), bool))
 
 
 def test_policy_needs_picktoplace():
     with pytest.raises(TypeError, match="PickToPlace"):
-        Policy(PickPlace(ModelConfig(architecture="pickplace", width=4, depth=1)))
+        PickToPlacePolicy(PickPlace(ModelConfig(architecture="pickplace", width=4, depth=1)))
 
 
 def test_act_in_the_cloth_world_gives_table_points(world_factory):
     world = world_factory(0)
-    policy = Policy(build_model(ModelConfig(width=2, depth=1), seed=0))
+    policy = PickToPlacePolicy(build_model(ModelConfig(width=2, depth=1), seed=0))
     action = policy.act(world.render(noise=False), world.camera)
     half = world.config.table.half
     assert action.pick_xy.shape == (2,) and np.all(np.abs(action.pick_xy) < half)
@@ -170,9 +180,20 @@ SHIPPED = Path(__file__).resolve().parents[1] / "data" / "checkpoints" / "pickto
 def test_shipped_checkpoint_loads_and_picks_on_the_cloth(world_factory):
     model, data = load_checkpoint(SHIPPED, architecture="picktoplace")
     world = world_factory(0)
-    action = Policy(model).act(world.render(noise=False), world.camera)
+    action = PickToPlacePolicy(model).act(world.render(noise=False), world.camera)
     assert action.observation.mask[action.decision.pick[1], action.decision.pick[0]]
-    assert 0.0 <= action.decision.score <= 1.0 and data["config"]["architecture"] == "picktoplace"
+    assert data["config"]["architecture"] == "picktoplace"
+    from handfold.policy import mask_edge
+
+    # trained weights fold a flat cloth: a pick on its outline laid across the cloth (an untrained
+    # or wrongly loaded network does not), scored as the network itself scores that pick
+    mask, d = action.observation.mask, action.decision
+    assert mask_edge(mask, 3)[d.pick[1], d.pick[0]] and mask[d.place[1], d.place[0]]
+    assert np.linalg.norm(d.place - d.pick) > 30
+    single = np.zeros_like(mask)
+    single[d.pick[1], d.pick[0]] = True
+    exact = naive_decide(model, action.observation.depth, single)
+    assert d.score == pytest.approx(exact.score, rel=1e-5) and np.array_equal(d.place, exact.place)
 
 
 def test_pickplace_policy_moves_an_off_cloth_pick_to_the_nearest_mask_pixel():
@@ -223,7 +244,7 @@ def test_mask_edge_is_the_outline():
 def test_place_given_a_pick_is_that_picks_row_of_the_exhaustive_search():
     model = _random_model(4)
     depth, mask = _cloth(4)
-    policy = Policy(model, search="exhaustive")
+    policy = PickToPlacePolicy(model, ExhaustiveSearch())
     full = policy.decide(depth, mask)
     given = policy.place_given(depth, full.pick, mask)
     assert np.array_equal(given.pick, full.pick) and np.array_equal(given.place, full.place)

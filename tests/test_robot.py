@@ -193,11 +193,23 @@ class RecordingRobot:
         self.calls.append(("set_gripper", width))
 
 
-def test_dry_run_prints_the_plan_and_moves_nothing(capsys):
-    robot = RecordingRobot()
+@pytest.fixture
+def arm_commands(monkeypatch):
+    """The names of the motion commands every SimulatedArm receives from here on, in order."""
+    commands = []
+    for name in ("move_to", "move_until_contact", "set_gripper"):
+        def command(self, *args, _name=name, _original=getattr(SimulatedArm, name)):
+            commands.append(_name)
+            return _original(self, *args)
+        monkeypatch.setattr(SimulatedArm, name, command)
+    return commands
+
+
+def test_dry_run_prints_the_plan_and_moves_nothing(capsys, arm_commands):
+    """`dry_run` describes and checks a plan; `handfold plan --dry-run` sends the arm no command,
+    where the same plan without it is executed (so the recorder would see a dry run that moves)."""
     plan = plan_pick_and_place((0.4, 0.1), (0.6, -0.1), NARROW_GRASP, table_z=POSE.z)
     text = dry_run(plan, WORKSPACE)
-    assert robot.calls == []
     for w in plan.waypoints:
         assert w.name in text
     assert "7 mm" in text and "top layer" in text and "dry run" in text
@@ -206,8 +218,14 @@ def test_dry_run_prints_the_plan_and_moves_nothing(capsys):
     assert main(["plan", "--pick", "300", "250", "--place", "360", "250", "--dry-run"]) == 0
     out = capsys.readouterr().out
     assert "descend to contact" in out and "nothing moved" in out
+    assert arm_commands == []
+    assert main(["plan", "--pick", "300", "250", "--place", "360", "250"]) == 0
+    capsys.readouterr()
+    assert arm_commands.count("move_until_contact") == 1 and arm_commands.count("set_gripper") == 3
+    del arm_commands[:]
     assert main(["plan", "--pick", "300", "250", "--place", "639", "250", "--dry-run"]) == 2
     assert "waypoint 5 'above place'" in capsys.readouterr().err
+    assert arm_commands == []
 
 
 def test_execute_plan_makes_one_call_per_waypoint_in_order():
@@ -346,6 +364,45 @@ def test_run_policy_runs_a_few_steps_on_the_simulated_arm():
         assert step.contact is not None and step.clearance > 0
         assert step.plan.pick == pytest.approx(tuple(calibration.pixel_to_robot(step.pick_uv)))
     assert episode.steps[0].to_dict()["plan"]["waypoints"][0]["name"] == "above pick"
+
+
+def test_run_policy_runs_the_shipped_picktoplace_policy_on_the_simulated_arm():
+    """The shipped network drives the arm: each step executes the policy's own choice for the frame
+    captured before it, mapped through the calibration; the descent lands on the cloth, and the
+    particles the last grasp took move by the planned pick -> place vector."""
+    from handfold.evaluation import default_checkpoint, load_policy
+
+    world, arm, camera, calibration = _loop_setup(1)
+    policy = load_policy("picktoplace", default_checkpoint("picktoplace"))
+    seen = []  # per step: the frame and camera the policy got, its action, the cloth then (for the test only)
+
+    class Watched:
+        def act(self, frame, cam):
+            action = policy.act(frame, cam)
+            seen.append((frame, cam, action, world.state.positions.copy()))
+            return action
+
+    episode = run_policy(Watched(), arm, camera, steps=2, calibration=calibration, workspace=arm.workspace,
+                         measure=camera.measure)
+    assert episode.stopped is None and len(episode.steps) == len(seen) == 2
+    for k, (step, (frame, cam, action, _)) in enumerate(zip(episode.steps, seen)):
+        assert frame is episode.frames[k] and cam is world.camera
+        assert action.observation.mask[action.decision.pick[1], action.decision.pick[0]]
+        np.testing.assert_array_equal(step.pick_uv, action.pick_uv)
+        np.testing.assert_array_equal(step.place_uv, action.place_uv)
+        assert step.grasp_width == action.grasp_width
+        assert step.plan.pick == pytest.approx(tuple(calibration.pixel_to_robot(action.pick_uv)))
+        assert step.plan.place == pytest.approx(tuple(calibration.pixel_to_robot(action.place_uv)))
+        assert step.contact[:2] == pytest.approx(step.plan.pick)
+        assert step.contact[2] - calibration.table_z > world.config.cloth.thickness / 2  # on cloth, not bare table
+        changed = cloth_mask(episode.frames[k + 1].ir) ^ cloth_mask(frame.ir)
+        assert changed.sum() > 2000  # the camera sees the cloth moved
+    last, before = episode.steps[-1], seen[-1][3]
+    pick, place = (arm.pose.robot_to_table(np.array(p)) for p in (last.plan.pick, last.plan.place))
+    taken = arm.last_grasp
+    moved = (world.state.positions[taken, :2] - before[taken, :2]).mean(axis=0)
+    assert taken.size > 0 and np.linalg.norm(place - pick) > 0.05
+    assert np.linalg.norm(moved - (place - pick)) < 0.03
 
 
 def test_run_policy_stops_on_an_unsafe_plan_without_moving():

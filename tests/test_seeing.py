@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from handfold.world import (NARROW_GRASP, WIDE_GRASP, ClothState, SeeingDemonstrator, View, corner_flap,
-                            crumpled, episode_success, smooth)
+from handfold.world import (NARROW_GRASP, WIDE_GRASP, ClothState, FoldingPlanner, SeeingDemonstrator,
+                            SeeingSettings, SmoothingPlanner, View, corner_flap, crumpled, episode_success, smooth)
 from handfold.dataset import ObservationError
 from handfold.world.camera import Frame
 
@@ -124,3 +124,18 @@ def test_its_grasp_is_the_papers_rule_on_the_observation(world_factory):
     assert demo.grasp_width(view, centre, off_cloth) == NARROW_GRASP  # top layer from inside, placed on the table
     assert demo.grasp_width(view, centre, np.array([0.05, 0.05])) == WIDE_GRASP  # placed onto the cloth
     assert demo.grasp_width(view, edge, off_cloth) == WIDE_GRASP  # at the edge: every layer
+
+
+def test_its_settings_are_one_validated_dataclass(world_factory):
+    world = world_factory(0)
+    demo = SeeingDemonstrator.for_world(world, seed=0, max_actions=12, overshoot=0.03)
+    assert demo.settings == SeeingSettings(max_actions=12, overshoot=0.03) and demo.max_actions == 12
+    assert isinstance(demo.smoothing, SmoothingPlanner) and isinstance(demo.folding, FoldingPlanner)
+    assert demo.smoothing.settings is demo.folding.settings is demo.settings
+    assert demo.smoothing.grid is demo.folding.grid is demo.grid
+    with pytest.raises(ValueError, match="unknown SeeingSettings field"):
+        SeeingDemonstrator.for_world(world, max_action=12)
+    for bad in ({"cell": 0.0}, {"overshoot": -0.01}, {"max_actions": 2.5}, {"smooth_coverage": float("nan")},
+                {"fit_turns": ()}):
+        with pytest.raises(ValueError, match=f"SeeingSettings.{next(iter(bad))}"):
+            SeeingSettings(**bad)

@@ -121,7 +121,7 @@ def test_cli_train_runs_and_reports_bad_input(tiny_dataset, tmp_path, capsys):
 
 
 def test_place_given_pick_selection_scores_every_validation_sample(tiny_dataset, tmp_path):
-    from handfold.policy import Policy
+    from handfold.policy import ExhaustiveSearch, PickToPlacePolicy
     from handfold.training import place_given_pick_error
 
     config = replace(TINY, steps=30, validate_every=10, lr=1e-3, select_on="val_place_given_pick")
@@ -135,7 +135,7 @@ def test_place_given_pick_selection_scores_every_validation_sample(tiny_dataset,
     figures = [r["val_place_given_pick"] for r in vals]
     assert [r["best"] for r in vals] == [i == 0 or f < min(figures[:i]) for i, f in enumerate(figures)]
     # the batched figure is the policy's own place for each demonstrated pick
-    policy = Policy(model, search="exhaustive")
+    policy = PickToPlacePolicy(model, ExhaustiveSearch())
     errors = []
     for i in range(len(val["pick"])):
         place = policy.place_given(val["observation"][i].astype(np.float32), np.rint(val["pick"][i]), val["mask"][i]).place

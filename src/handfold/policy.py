@@ -1,33 +1,40 @@
-"""The policies: PickToPlace scores every pick on the cloth and places where its place map peaks;
-the Pick+Place baseline reads a pick and a place off its two maps (torch).
+"""The policies: what every policy takes and returns (`Policy`), PickToPlace, the Pick+Place
+baseline and Random (torch).
 
-For each candidate pick p on the cloth mask the network gives a place map; p's score is that map's
-maximum probability (sigmoid of the logits), and the policy returns the best pick and its argmax
-place. The paper's code scored every 2nd mask pixel in batches of 1000; here every mask pixel at
-full 64x64 resolution (a `stride` of 2 reproduces the paper's, and is what validation uses).
+A policy looks at one 64x64 observation and returns a `Decision` (a pick and a place in
+observation pixels, with the maps behind them); `act` observes a camera frame, decides and maps
+the decision to camera pixels, table points and the paper's grasp width (`PolicyAction`, built
+by `policy_action` alone). The evaluation and the robot loop run any `Policy` the same way.
 
-Fast: candidates go through the network in batches, in channels_last memory format, under
-`torch.inference_mode`; on CPU this gives bit-for-bit the logits of one-at-a-time evaluation
-(measured; the tests check the same pick and place). On top, the default coarse-to-fine search
-(`Policy`) scores under half of the picks, and on a CPU with native bfloat16 units it screens them
-in bfloat16 and re-scores the best in float32, so the answer it returns is float32-exact. It is
-approximate only in which picks it looks at; `benchmarks/policy_latency.py` measures how often it
-agrees with the exhaustive search on validation observations. Splitting the first conv into an
-observation part computed once plus a per-pick Gaussian response would save ~1% of the work (the
-first conv is 0.6 M of the width-8 network's ~51 M multiply-adds per pick), so it is left out.
+- `PickToPlacePolicy` scores picks on the cloth mask: a pick's score is the maximum probability
+  of the place map the network gives for it, and the policy returns the best pick and its argmax
+  place. Which picks it scores is a search strategy plugged into it: `ExhaustiveSearch` is the
+  reference ("score every pick, take the best"; the paper's code scored every 2nd mask pixel,
+  `stride` 2), `CoarseToFineSearch` (the default) scores fewer picks and may screen them in
+  bfloat16, and returns a float32-exact local maximum. `benchmarks/policy_latency.py` measures
+  how fast each is and how often they agree; `naive_decide` (one pick at a time through the
+  whole network) is what both are checked against.
+- `PickPlacePolicy` is the baseline: one pass gives a pick map and a place map, read
+  independently.
+- `RandomPolicy` is the floor: a random pick on the cloth, a random place in the workspace.
+
 Ranking uses the max *logit* (sigmoid is monotonic, and logits do not saturate to ties at 1.0).
-`naive_decide` is the straightforward one-pick-at-a-time evaluation it is measured against.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, ClassVar, Protocol
 
 import numpy as np
 import torch
 
-from .dataset import Observation, ObservationGeometry, gaussian_heatmaps, observe_frame
+from .dataset import Observation, gaussian_heatmaps, observe_frame
+from .geometry import OBSERVATION_SIZE, CameraModel, ObservationGeometry
 from .models import PickPlace, PickToPlace
+
+if TYPE_CHECKING:  # a camera frame of the cloth world, or anything with its depth and IR images
+    from .world.camera import Frame
 
 
 @dataclass(frozen=True)
@@ -53,6 +60,40 @@ class PolicyAction:
     pick_xy: np.ndarray  # table points (metres)
     place_xy: np.ndarray
     grasp_width: float  # metres, the paper's heuristic (wide near the edge or placing on the cloth)
+
+
+class Policy(Protocol):
+    """What a policy is to the evaluation and the robot loop.
+
+    `size` is the side of the observation it decides on; `decide` takes an `Observation` (or a
+    depth array with its `mask`) and raises ValueError for an empty mask; `act` observes a camera
+    frame through `camera` and returns the `PolicyAction` that `policy_action` builds.
+    """
+
+    @property
+    def size(self) -> int: ...
+
+    def decide(self, observation: Observation | np.ndarray, mask: np.ndarray | None = None) -> Decision: ...
+
+    def act(self, frame: "Frame", camera: CameraModel) -> PolicyAction: ...
+
+
+def policy_action(observation: Observation, decision: Decision, camera: CameraModel) -> PolicyAction:
+    """A decision on `observation` (seen through `camera`) as camera pixels, table points on the
+    observed surface (what a robot reaching for that pixel touches) and the paper's grasp width on
+    the observation's mask."""
+    geometry = ObservationGeometry.of(camera, observation.mask.shape[0])
+    return PolicyAction(decision, observation, geometry.to_camera(decision.pick), geometry.to_camera(decision.place),
+                        geometry.to_table(decision.pick, camera, observation),
+                        geometry.to_table(decision.place, camera, observation),
+                        geometry.grasp_width(observation.mask, decision.pick, decision.place))
+
+
+def act_on_frame(policy: Policy, frame: "Frame", camera: CameraModel) -> PolicyAction:
+    """Observe a camera `Frame` through `camera`, let `policy` decide, and map its decision
+    (`policy_action`)."""
+    observation = observe_frame(frame, camera)
+    return policy_action(observation, policy.decide(observation), camera)
 
 
 def candidate_picks(mask: np.ndarray, stride: int = 1) -> np.ndarray:
@@ -117,7 +158,8 @@ def _decision(picks: np.ndarray, best_logits: torch.Tensor, chosen_logits: torch
 
 
 def naive_decide(model: PickToPlace, observation, mask=None, stride: int = 1) -> Decision:
-    """Reference evaluation: one forward pass per candidate pick, full network, no batching."""
+    """Reference evaluation: one forward pass per candidate pick (every `stride`-th), full network,
+    no batching. The batched policies are tested against it."""
     depth, mask = _as_inputs(observation, mask)
     size, sigma = model.config.image_size, model.config.sigma
     picks = candidate_picks(mask, stride)
@@ -136,13 +178,9 @@ def naive_decide(model: PickToPlace, observation, mask=None, stride: int = 1) ->
     return _decision(picks, best_t, maps[k], k, size)
 
 
-SEARCHES = ("exhaustive", "coarse-to-fine")
-SCREENS = ("auto", "float32", "bfloat16")
-
-
 def bfloat16_is_fast(device: torch.device) -> bool:
     """Whether this CPU has native bfloat16 matrix units (AMX or AVX512-BF16), where bfloat16
-    convolutions run 2-3x faster than float32 (measured, width-8 network). Elsewhere bfloat16 is
+    convolutions run faster than float32 (docs/design.md, section 8). Elsewhere bfloat16 is
     emulated and slower, so the coarse-to-fine search screens in float32."""
     if device.type != "cpu":
         return False
@@ -151,70 +189,24 @@ def bfloat16_is_fast(device: torch.device) -> bool:
                 or getattr(cpu, "_is_avx512_bf16_supported", lambda: False)())
 
 
-class Policy:
-    """Batched evaluation of a PickToPlace network over the picks on the cloth.
+class PickScorer:
+    """PickToPlace's network on one observation: the max place logit of any set of candidate picks.
 
-    `search="exhaustive"` scores every mask pixel (every `stride`-th with `stride` > 1) in float32:
-    exact, the same pick and place as `naive_decide`. `search="coarse-to-fine"` (the default) scores
-    the picks on a stride-2 grid and every pixel within `edge_band` pixels of the cloth's outline,
-    then the full-resolution neighbours of the `refine_top` best, then climbs: while the best pick so
-    far has a mask neighbour not yet scored, it scores those. Why the band: the demonstrated picks lie
-    on the cloth's edge (snapped 1-2 px inside it), and a trained network's best pick is often a lone
-    spike there, above neighbours that score 10x lower; with the outline alone the search missed
-    2 of 110 validation observations, with a 2-px band none (of 260, in simulation on exact scores).
-
-    `screen` is the precision of that search: "bfloat16" (what "auto" picks on a CPU with AMX or
-    AVX512-BF16) runs 2x faster; the `verify_top` best screened picks are then re-scored in float32
-    and the climb is repeated on float32 scores, so the returned pick is a float32-exact local
-    maximum with its float32 place map. Picks scored only in the screen keep their bfloat16 scores
-    in `Decision.pick_scores` (close, not exact: a trained net's logits moved by up to 0.7).
-    "float32" screens in float32. Unscored picks are NaN in `Decision.pick_scores`, so figures of
-    the pick map over the whole cloth use the exhaustive search. On another CPU "auto" may choose
-    float32 and, rarely, another of near-tied picks.
-
-    `batch_size` picks go through the network at once; `channels_last` (default) halves the CPU
-    time. Small batches (16-32) beat large ones on a 2-core CPU (the activations stay in cache;
-    width-8 network, flat cloth: 0.58 s at 32 vs 0.71 s at 128). On a GPU, pass a larger batch. The
-    device is the model's.
+    Candidates go through the network `batch_size` at a time, in channels_last memory format (on
+    CPU this gives bit-for-bit the logits of one-at-a-time evaluation; the tests check the same pick
+    and place), with the observation expanded, not copied. Call under `torch.inference_mode`.
     """
 
-    def __init__(self, model: PickToPlace, batch_size: int = 32, stride: int = 1,
-                 channels_last: bool = True, search: str = "coarse-to-fine", refine_top: int = 32,
-                 screen: str = "auto", verify_top: int = 16, edge_band: int = 2) -> None:
-        if not isinstance(model, PickToPlace):
-            raise TypeError(f"Policy needs a PickToPlace network, got {type(model).__name__}")
-        if int(batch_size) < 1:
-            raise ValueError(f"batch_size must be >= 1, got {batch_size}")
-        if search not in SEARCHES:
-            raise ValueError(f"search must be one of {SEARCHES}, got {search!r}")
-        if int(refine_top) < 1:
-            raise ValueError(f"refine_top must be >= 1, got {refine_top}")
-        if screen not in SCREENS:
-            raise ValueError(f"screen must be one of {SCREENS}, got {screen!r}")
-        if int(verify_top) < 1:
-            raise ValueError(f"verify_top must be >= 1, got {verify_top}")
-        if int(edge_band) < 1:
-            raise ValueError(f"edge_band must be >= 1, got {edge_band}")
-        self.model = model.eval()
-        self.batch_size = int(batch_size)
-        self.stride = int(stride)
-        self.channels_last = bool(channels_last)
-        self.search = search
-        self.refine_top = int(refine_top)
-        self.verify_top = int(verify_top)
-        self.edge_band = int(edge_band)
+    def __init__(self, model: PickToPlace, depth: np.ndarray, batch_size: int = 32,
+                 channels_last: bool = True) -> None:
+        self.model = model
         self.device = next(model.parameters()).device
-        if screen == "auto":
-            screen = "bfloat16" if bfloat16_is_fast(self.device) else "float32"
-        #: the precision the coarse-to-fine search screens picks in (float32 verifies the best)
-        self.screen = screen
+        self.size = model.config.image_size
+        self.batch_size = int(batch_size)
+        self.channels_last = bool(channels_last)
+        self.obs = torch.from_numpy(np.asarray(depth, dtype=np.float32))[None, None].to(self.device)
 
-    @property
-    def size(self) -> int:
-        return self.model.config.image_size
-
-    def _score(self, obs: torch.Tensor, picks: np.ndarray,
-               bfloat16: bool = False) -> tuple[torch.Tensor, int, torch.Tensor]:
+    def score(self, picks: np.ndarray, bfloat16: bool = False) -> tuple[torch.Tensor, int, torch.Tensor]:
         """Max place logit of each pick, the index of the first best, and that pick's logit map
         (float32 logits; with `bfloat16`, computed under bfloat16 autocast)."""
         size, sigma = self.size, self.model.config.sigma
@@ -222,7 +214,7 @@ class Policy:
         for start in range(0, len(picks), self.batch_size):
             chunk = picks[start:start + self.batch_size]
             maps = torch.from_numpy(gaussian_heatmaps(chunk.astype(np.float64), size, sigma))[:, None]
-            x = torch.cat([obs.expand(len(chunk), -1, -1, -1), maps.to(self.device)], dim=1)
+            x = torch.cat([self.obs.expand(len(chunk), -1, -1, -1), maps.to(self.device)], dim=1)
             if self.channels_last:
                 x = x.contiguous(memory_format=torch.channels_last)
             with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=bfloat16):
@@ -236,49 +228,79 @@ class Policy:
             raise ValueError("the network gave no finite place logit for any pick (NaN weights or input?)")
         return torch.cat(parts), best_index, chosen
 
-    def decide(self, observation, mask=None, stride: int | None = None, search: str | None = None) -> Decision:
-        """The pick and place for a 64x64 observation (an `Observation`, or a depth array + `mask`).
 
-        `stride` > 1 scores only the picks on that grid, exhaustively (the paper's validation);
-        `search` overrides the policy's. Raises ValueError for an empty mask.
-        """
-        depth, mask = _as_inputs(observation, mask)
-        if depth.shape != (self.size, self.size):
-            raise ValueError(f"observation must be {self.size}x{self.size}, got {depth.shape}")
-        stride = self.stride if stride is None else int(stride)
-        search = self.search if search is None else search
-        if search not in SEARCHES:
-            raise ValueError(f"search must be one of {SEARCHES}, got {search!r}")
-        with torch.inference_mode():
-            obs = torch.from_numpy(depth)[None, None].to(self.device)
-            if search == "exhaustive" or stride > 1:
-                picks = candidate_picks(mask, stride)
-                best, k, chosen = self._score(obs, picks)
-                return _decision(picks, best, chosen, k, self.size)
-            return self._coarse_to_fine(obs, mask)
+class PickSearch(Protocol):
+    """Which picks a PickToPlace policy scores, and which it returns: a search strategy."""
 
-    def place_given(self, observation: "Observation | np.ndarray", pick, mask: np.ndarray | None = None) -> Decision:
-        """The place for a pick chosen elsewhere (a demonstrator's, a user's click): the argmax of that
-        pick's place map. `pick` is (x, y) in observation pixels, rounded, and must lie on the mask.
+    name: ClassVar[str]
 
-        This is the network's place prediction on its own, without its pick rule: what
-        `handfold.evaluation.diagnostics` and the evaluation's "human_pick" method measure. The
-        decision's `pick_scores` hold only this pick's score.
-        """
-        depth, mask = _as_inputs(observation, mask)
-        if depth.shape != (self.size, self.size):
-            raise ValueError(f"observation must be {self.size}x{self.size}, got {depth.shape}")
-        xy = np.rint(np.asarray(pick, dtype=np.float64)).astype(np.int64).reshape(-1)
-        if xy.shape != (2,) or not (0 <= xy[0] < self.size and 0 <= xy[1] < self.size):
-            raise ValueError(f"pick must be one (x, y) pixel inside the {self.size}x{self.size} observation, got {pick}")
-        if not mask[xy[1], xy[0]]:
-            raise ValueError(f"pick {tuple(int(v) for v in xy)} is off the cloth mask")
-        with torch.inference_mode():
-            obs = torch.from_numpy(depth)[None, None].to(self.device)
-            best, k, chosen = self._score(obs, xy[None])
-        return _decision(xy[None], best, chosen, k, self.size)
+    def __call__(self, scorer: PickScorer, mask: np.ndarray) -> Decision: ...
 
-    def _coarse_to_fine(self, obs: torch.Tensor, mask: np.ndarray) -> Decision:
+
+@dataclass(frozen=True)
+class ExhaustiveSearch:
+    """The reference: score every pick on the mask (every `stride`-th row and column with `stride`
+    > 1, the paper's validation grid at 2) in float32 and take the best. The same pick and place as
+    `naive_decide`."""
+
+    stride: int = 1
+    name: ClassVar[str] = "exhaustive"
+
+    def __post_init__(self) -> None:
+        if int(self.stride) < 1:
+            raise ValueError(f"stride must be >= 1, got {self.stride}")
+
+    def __call__(self, scorer: PickScorer, mask: np.ndarray) -> Decision:
+        picks = candidate_picks(mask, self.stride)
+        best, k, chosen = scorer.score(picks)
+        return _decision(picks, best, chosen, k, scorer.size)
+
+
+SCREENS = ("auto", "float32", "bfloat16")
+
+
+@dataclass(frozen=True)
+class CoarseToFineSearch:
+    """Score under half of the picks and return a float32-exact local maximum of the scores.
+
+    It scores the picks on a stride-2 grid and every pixel within `edge_band` pixels of the cloth's
+    outline, then the full-resolution neighbours of the `refine_top` best, then climbs: while the
+    best pick so far has a mask neighbour not yet scored, it scores those. The band is there
+    because demonstrated picks lie on the cloth's edge (snapped 1-2 px inside it) and a trained
+    network's best pick is often a lone spike there (docs/design.md, section 8).
+
+    `screen` is the precision of that search: "bfloat16" (what "auto" picks on a CPU with native
+    bfloat16 units, `bfloat16_is_fast`) screens faster; the `verify_top` best screened picks are then
+    re-scored in float32 and the climb is repeated on float32 scores, so the returned pick is a
+    float32-exact local maximum with its float32 place map. Picks scored only in the screen keep
+    their bfloat16 scores in `Decision.pick_scores`; unscored picks are NaN there, so figures of the
+    pick map over the whole cloth use `ExhaustiveSearch`. It is approximate only in which picks it
+    looks at: on another CPU "auto" may choose float32 and, rarely, another of near-tied picks.
+    """
+
+    refine_top: int = 32
+    screen: str = "auto"
+    verify_top: int = 16
+    edge_band: int = 2
+    name: ClassVar[str] = "coarse-to-fine"
+
+    def __post_init__(self) -> None:
+        if int(self.refine_top) < 1:
+            raise ValueError(f"refine_top must be >= 1, got {self.refine_top}")
+        if self.screen not in SCREENS:
+            raise ValueError(f"screen must be one of {SCREENS}, got {self.screen!r}")
+        if int(self.verify_top) < 1:
+            raise ValueError(f"verify_top must be >= 1, got {self.verify_top}")
+        if int(self.edge_band) < 1:
+            raise ValueError(f"edge_band must be >= 1, got {self.edge_band}")
+
+    def precision(self, device: torch.device) -> str:
+        """The precision it screens in on `device`: `screen`, with "auto" resolved."""
+        if self.screen != "auto":
+            return self.screen
+        return "bfloat16" if bfloat16_is_fast(device) else "float32"
+
+    def __call__(self, scorer: PickScorer, mask: np.ndarray) -> Decision:
         picks = candidate_picks(mask)  # row-major, as the exhaustive search, so ties break alike
         index = np.full(mask.shape, -1, np.int64)
         index[picks[:, 1], picks[:, 0]] = np.arange(len(picks))
@@ -290,37 +312,33 @@ class Policy:
             found = index[xy[inside, 1], xy[inside, 0]]
             return found[found >= 0]
 
-        screened = _Scores(self, obs, picks, bfloat16=self.screen == "bfloat16")
+        screen = self.precision(scorer.device)
+        screened = _Scores(scorer, picks, bfloat16=screen == "bfloat16")
         coarse = candidate_picks(mask, 2)
         edge = np.argwhere(mask_edge(mask, self.edge_band))[:, ::-1]
         screened.score(np.concatenate([index[coarse[:, 1], coarse[:, 0]], index[edge[:, 1], edge[:, 0]]]))
         screened.score(neighbours(screened.ranking()[:self.refine_top]))
         screened.climb(neighbours)
-        if self.screen == "float32":
+        if screen == "float32":
             final = screened
         else:  # verify in float32: the best screened picks, then climb on exact scores
-            final = _Scores(self, obs, picks, bfloat16=False)
+            final = _Scores(scorer, picks, bfloat16=False)
             final.score(screened.ranking()[:self.verify_top])
             final.climb(neighbours)
         best = int(torch.argmax(final.values))
         chosen = final.leaders.get(best)
         if chosen is None:  # the best pick led no batch of its own: its map, from one more pass
-            _, _, chosen = self._score(obs, picks[[best]])
+            _, _, chosen = scorer.score(picks[[best]])
         values = torch.where(torch.from_numpy(final.scored), final.values, screened.values)
         rows = np.nonzero(screened.scored | final.scored)[0]
-        return _decision(picks[rows], values[rows], chosen, int(np.searchsorted(rows, best)), self.size)
-
-    def act(self, frame, camera) -> PolicyAction:
-        """Observe a cloth-world `Frame` through `camera`, decide, and map the action to camera pixels
-        and table points (on the cloth's observed surface) for `world.pick_and_place`."""
-        return act_on_frame(self, frame, camera)
+        return _decision(picks[rows], values[rows], chosen, int(np.searchsorted(rows, best)), scorer.size)
 
 
 class _Scores:
     """The coarse-to-fine search's book of scored picks, in one precision."""
 
-    def __init__(self, policy: Policy, obs: torch.Tensor, picks: np.ndarray, bfloat16: bool) -> None:
-        self.policy, self.obs, self.picks, self.bfloat16 = policy, obs, picks, bfloat16
+    def __init__(self, scorer: PickScorer, picks: np.ndarray, bfloat16: bool) -> None:
+        self.scorer, self.picks, self.bfloat16 = scorer, picks, bfloat16
         self.values = torch.full((len(picks),), -torch.inf)
         self.scored = np.zeros(len(picks), bool)
         self.leaders: dict[int, torch.Tensor] = {}  # the place map of each batch's best pick
@@ -328,7 +346,7 @@ class _Scores:
     def score(self, candidates: np.ndarray) -> None:
         todo = np.unique(candidates[~self.scored[candidates]])
         if len(todo):
-            top, k, chosen = self.policy._score(self.obs, self.picks[todo], self.bfloat16)
+            top, k, chosen = self.scorer.score(self.picks[todo], self.bfloat16)
             self.values[todo] = top.cpu()
             self.scored[todo] = True
             self.leaders[int(todo[k])] = chosen
@@ -346,6 +364,71 @@ class _Scores:
             if self.scored[around].all():
                 return
             self.score(around)
+
+
+class PickToPlacePolicy:
+    """PickToPlace's policy: the best-scoring pick on the cloth and the argmax of its place map.
+
+    `search` is the strategy that chooses which picks to score (`CoarseToFineSearch()` by default,
+    `ExhaustiveSearch()` for the reference). `batch_size` picks go through the network at once;
+    `channels_last` (default) halves the CPU time. Small batches beat large ones on a 2-core CPU
+    (the activations stay in cache; docs/design.md, section 8); on a GPU, pass a larger batch. The
+    device is the model's.
+    """
+
+    def __init__(self, model: PickToPlace, search: PickSearch | None = None, batch_size: int = 32,
+                 channels_last: bool = True) -> None:
+        if not isinstance(model, PickToPlace):
+            raise TypeError(f"PickToPlacePolicy needs a PickToPlace network, got {type(model).__name__}")
+        if int(batch_size) < 1:
+            raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        if search is not None and not callable(search):
+            raise TypeError(f"search must be a search strategy such as ExhaustiveSearch(), got {search!r}")
+        self.model = model.eval()
+        self.search: PickSearch = CoarseToFineSearch() if search is None else search
+        self.batch_size = int(batch_size)
+        self.channels_last = bool(channels_last)
+        self.device = next(model.parameters()).device
+
+    @property
+    def size(self) -> int:
+        return self.model.config.image_size
+
+    def _scorer(self, observation, mask) -> tuple[PickScorer, np.ndarray]:
+        depth, mask = _as_inputs(observation, mask)
+        if depth.shape != (self.size, self.size):
+            raise ValueError(f"observation must be {self.size}x{self.size}, got {depth.shape}")
+        return PickScorer(self.model, depth, self.batch_size, self.channels_last), mask
+
+    def decide(self, observation: Observation | np.ndarray, mask: np.ndarray | None = None,
+               search: PickSearch | None = None) -> Decision:
+        """The pick and place for a 64x64 observation (an `Observation`, or a depth array + `mask`),
+        found by the policy's search (or `search`). Raises ValueError for an empty mask."""
+        with torch.inference_mode():
+            scorer, mask = self._scorer(observation, mask)
+            return (self.search if search is None else search)(scorer, mask)
+
+    def place_given(self, observation: Observation | np.ndarray, pick, mask: np.ndarray | None = None) -> Decision:
+        """The place for a pick chosen elsewhere (a demonstrator's, a user's click): the argmax of that
+        pick's place map. `pick` is (x, y) in observation pixels, rounded, and must lie on the mask.
+
+        This is the network's place prediction on its own, without its pick rule: what
+        `handfold.evaluation.diagnostics` and the evaluation's "human_pick" method measure. The
+        decision's `pick_scores` hold only this pick's score.
+        """
+        with torch.inference_mode():
+            scorer, mask = self._scorer(observation, mask)
+            xy = np.rint(np.asarray(pick, dtype=np.float64)).astype(np.int64).reshape(-1)
+            if xy.shape != (2,) or not (0 <= xy[0] < self.size and 0 <= xy[1] < self.size):
+                raise ValueError(f"pick must be one (x, y) pixel inside the {self.size}x{self.size} observation, got {pick}")
+            if not mask[xy[1], xy[0]]:
+                raise ValueError(f"pick {tuple(int(v) for v in xy)} is off the cloth mask")
+            best, k, chosen = scorer.score(xy[None])
+        return _decision(xy[None], best, chosen, k, self.size)
+
+    def act(self, frame: "Frame", camera: CameraModel) -> PolicyAction:
+        """Observe a camera `Frame` through `camera`, decide, and map the action (`policy_action`)."""
+        return act_on_frame(self, frame, camera)
 
 
 class PickPlacePolicy:
@@ -366,12 +449,9 @@ class PickPlacePolicy:
     def size(self) -> int:
         return self.model.config.image_size
 
-    def decide(self, observation, mask=None, stride: int | None = None) -> Decision:
+    def decide(self, observation: Observation | np.ndarray, mask: np.ndarray | None = None) -> Decision:
         """The pick and place for a 64x64 observation (an `Observation`, or a depth array + `mask`).
-
-        `stride` is accepted for the `Policy` interface and ignored (one pass scores every pixel).
-        Raises ValueError for an empty mask.
-        """
+        Raises ValueError for an empty mask."""
         depth, mask = _as_inputs(observation, mask)
         if depth.shape != (self.size, self.size):
             raise ValueError(f"observation must be {self.size}x{self.size}, got {depth.shape}")
@@ -390,41 +470,45 @@ class PickPlacePolicy:
         return Decision(pick=pick, place=place, score=float(pick_map[pick[1], pick[0]]),
                         pick_scores=pick_map, place_map=place_map)
 
-    def act(self, frame, camera) -> PolicyAction:
-        """As `Policy.act`: observe, decide, and map the action to camera pixels and table points."""
+    def act(self, frame: "Frame", camera: CameraModel) -> PolicyAction:
+        """Observe a camera `Frame` through `camera`, decide, and map the action (`policy_action`)."""
         return act_on_frame(self, frame, camera)
 
 
-def make_policy(model: PickToPlace | PickPlace, **options) -> "Policy | PickPlacePolicy":
-    """The policy that goes with `model`'s architecture (`options` go to `Policy`)."""
+class RandomPolicy:
+    """The floor: a uniformly random pick on the cloth mask and a uniformly random place anywhere in
+    the 64x64 workspace, mapped to the table as the learned policies' are. Seeded."""
+
+    def __init__(self, seed: int, size: int = OBSERVATION_SIZE) -> None:
+        self.rng = np.random.default_rng(seed)
+        self._size = int(size)
+
+    @property
+    def size(self) -> int:
+        return self._size
+
+    def decide(self, observation: Observation | np.ndarray, mask: np.ndarray | None = None) -> Decision:
+        """A random pick on the observation's mask and a random place anywhere (64x64 pixels)."""
+        _, mask = _as_inputs(observation, mask)
+        picks = candidate_picks(mask)  # raises ValueError for an empty mask
+        pick = picks[int(self.rng.integers(len(picks)))].copy()
+        place = self.rng.integers(0, self.size, size=2).astype(np.int64)
+        uniform = np.full((self.size, self.size), 1.0 / mask.sum(), np.float32)
+        pick_scores = np.where(mask, uniform, np.nan).astype(np.float32)
+        place_map = np.full((self.size, self.size), 1.0 / self.size**2, np.float32)
+        return Decision(pick=pick, place=place, score=float(pick_scores[pick[1], pick[0]]),
+                        pick_scores=pick_scores, place_map=place_map)
+
+    def act(self, frame: "Frame", camera: CameraModel) -> PolicyAction:
+        """Observe a camera `Frame` through `camera`, decide, and map the action (`policy_action`)."""
+        return act_on_frame(self, frame, camera)
+
+
+def make_policy(model: PickToPlace | PickPlace, search: PickSearch | None = None) -> Policy:
+    """The policy that goes with `model`'s architecture; `search` is a PickToPlace network's search
+    strategy (a Pick+Place network has none: a TypeError if one is given)."""
     if isinstance(model, PickPlace):
+        if search is not None:
+            raise TypeError("a Pick+Place network reads its pick off its pick map: it takes no search strategy")
         return PickPlacePolicy(model)
-    return Policy(model, **options)
-
-
-def act_on_frame(policy, frame, camera) -> PolicyAction:
-    """Observe a cloth-world `Frame` through `camera`, let `policy` (anything with `decide` and
-    `size`) decide, and map its decision to camera pixels, table points and the paper's grasp width."""
-    observation = observe_frame(frame, camera)
-    decision = policy.decide(observation)
-    geometry = ObservationGeometry.of(camera, policy.size)
-    pick_uv = geometry.to_camera(decision.pick)
-    place_uv = geometry.to_camera(decision.place)
-    pick_xy = geometry.to_table(decision.pick, camera, observation)
-    place_xy = geometry.to_table(decision.place, camera, observation)
-    return PolicyAction(decision, observation, pick_uv, place_uv, pick_xy, place_xy,
-                        decision_grasp_width(observation, decision, geometry, camera))
-
-
-def decision_grasp_width(observation: Observation, decision: Decision, geometry: ObservationGeometry,
-                         camera) -> float:
-    """The paper's grasp width on the 64x64 mask (imports the cloth world only here)."""
-    from .world.actions import paper_grasp_width
-
-    config = getattr(camera, "config", None)
-    if config is None or not hasattr(config, "fx"):
-        raise TypeError(f"need a handfold.world.Camera to size the grasp, got {type(camera).__name__}")
-    pixel_size = geometry.crop[2] / geometry.size * float(config.distance) / float(config.fx)  # metres per 64x64 px
-    pick_rc = (int(decision.pick[1]), int(decision.pick[0]))
-    place_rc = (int(decision.place[1]), int(decision.place[0]))
-    return float(paper_grasp_width(observation.mask, pick_rc, place_rc, pixel_size))
+    return PickToPlacePolicy(model, search)

@@ -35,6 +35,7 @@ import tempfile
 import threading
 import weakref
 from dataclasses import dataclass
+from dataclasses import field as dataclass_field
 from pathlib import Path
 from typing import Iterator
 
@@ -42,6 +43,7 @@ import cv2
 import numpy as np
 
 from .checks import FieldError, field, json_object, number_list
+from .geometry import IR_THRESHOLD, PinholeCamera
 from .io import write_json_atomic
 
 FORMAT = "handfold-recording"
@@ -54,24 +56,20 @@ class RecordingError(ValueError):
 
 
 # ---------------------------------------------------------------------- camera
-@dataclass(frozen=True)
-class CameraInfo:
-    """The `camera.json` of a recording: enough to crop, mask and convert pixels to the table."""
+#: camera.json's keys, in the order the file lists them.
+CAMERA_KEYS = ("width", "height", "fx", "fy", "cx", "cy", "depth_scale", "distance", "x", "y", "yaw", "table_size",
+               "workspace_crop", "ir_threshold")
 
-    width: int
-    height: int
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-    depth_scale: float
-    distance: float
-    x: float = 0.0
-    y: float = 0.0
-    yaw: float = 0.0
-    table_size: float = 0.40
+
+@dataclass(frozen=True)
+class CameraInfo(PinholeCamera):
+    """The `camera.json` of a recording: the camera's pinhole model (`handfold.geometry`: image
+    size, intrinsics, pose over the table, table size) with what the observation needs besides,
+    the depth units, the workspace square if it is not the table's, and the cloth's IR threshold."""
+
+    depth_scale: float = dataclass_field(kw_only=True)  # metres per depth unit (0.25 mm: an L515's)
     workspace_crop: tuple[int, int, int] | None = None  # (u0, v0, size) in pixels
-    ir_threshold: int = 30
+    ir_threshold: int = IR_THRESHOLD
 
     @staticmethod
     def from_camera(camera) -> "CameraInfo":
@@ -81,18 +79,8 @@ class CameraInfo:
                           depth_scale=c.depth_scale, distance=c.distance, x=c.x, y=c.y, yaw=c.yaw,
                           table_size=camera.table.size, workspace_crop=tuple(camera.workspace_crop()))
 
-    def to_camera(self):
-        """A `handfold.world.Camera` with these intrinsics and pose (no sensor noise)."""
-        from .world.config import CameraConfig, TableConfig
-        from .world.camera import Camera
-
-        config = CameraConfig(image_width=self.width, image_height=self.height, fx=self.fx, fy=self.fy,
-                              cx=self.cx, cy=self.cy, distance=self.distance, x=self.x, y=self.y,
-                              yaw=self.yaw, depth_scale=self.depth_scale, depth_noise=0.0, ir_noise=0.0)
-        return Camera(config, TableConfig(size=self.table_size))
-
     def to_dict(self) -> dict:
-        d = dict(self.__dict__)
+        d = {key: getattr(self, key) for key in CAMERA_KEYS}
         d["workspace_crop"] = None if self.workspace_crop is None else list(self.workspace_crop)
         return d
 
@@ -133,7 +121,12 @@ class CameraInfo:
         """The workspace square (u0, v0, size); computed from the table and pose if not stored."""
         if self.workspace_crop is not None:
             return self.workspace_crop
-        return self.to_camera().workspace_crop()
+        return self.table_square()
+
+    @property
+    def workspace(self) -> tuple[int, int, int]:
+        """The workspace square (u0, v0, size): `crop()`, as a `handfold.geometry.CameraModel` gives it."""
+        return self.crop()
 
 
 def write_camera_json(folder: Path, info: CameraInfo) -> None:

@@ -12,8 +12,8 @@ writes next to the checkpoint `out`:
 As the paper's code: Adam lr 1e-4, batch 16, BCE with logits against a Gaussian at the place,
 half of each batch a negative pick with an all-zero target (`PickPlaceDataset` makes them),
 validation every `validate_every` steps. Validation error = mean over validation samples of the
-squared pixel error of the full pick-and-place selection (the `Policy`, mask subsampled by
-`validation_stride`, 2 as the paper): |pick - demonstrated pick|^2 + |place - demonstrated place|^2
+squared pixel error of the full pick-and-place selection (`PickToPlacePolicy` with
+`ExhaustiveSearch(validation_stride)`, 2 as the paper): |pick - demonstrated pick|^2 + |place - demonstrated place|^2
 in 64x64 pixels^2. PickToPlace is also scored on its place given the demonstrated pick, over every
 validation sample (`place_given_pick_error`, one forward pass each); `select_on` says which figure
 picks the best checkpoint. The full selection's error charges a whole corner-to-corner distance for
@@ -48,7 +48,7 @@ from . import checks
 from .dataset import HEATMAP_SIGMA, PickPlaceDataset, StoredDataset, load_dataset
 from .io import write_text_atomic
 from .models import CheckpointError, ModelConfig, build_model, read_checkpoint, save_checkpoint
-from .policy import make_policy
+from .policy import ExhaustiveSearch, Policy, make_policy
 
 
 PRECISIONS = ("float32", "bfloat16")
@@ -184,10 +184,11 @@ def _loss(model, batch: dict[str, torch.Tensor]) -> torch.Tensor:
     return F.binary_cross_entropy_with_logits(model(batch["observation"], batch["pick_map"]), batch["target"])
 
 
-def validation_error(policy, stored: StoredDataset, samples: int = 0, stride: int = 2) -> dict[str, float]:
+def validation_error(policy: Policy, stored: StoredDataset, samples: int = 0) -> dict[str, float]:
     """Mean squared pixel error (64x64 px^2) of the policy's pick and place on validation samples.
 
-    `policy`: a `Policy` or `PickPlacePolicy` (anything with `decide(observation, mask, stride=)`).
+    `policy`: any `handfold.policy.Policy` (training validates PickToPlace with
+    `ExhaustiveSearch(validation_stride)`, the paper's stride-2 grid).
 
     `samples` > 0 scores that many evenly spaced validation samples; 0 scores all of them.
     """
@@ -198,7 +199,7 @@ def validation_error(policy, stored: StoredDataset, samples: int = 0, stride: in
     index = np.arange(n) if samples <= 0 or samples >= n else np.linspace(0, n - 1, samples).round().astype(int)
     pick_se, place_se = [], []
     for i in index:
-        d = policy.decide(val["observation"][i].astype(np.float32), val["mask"][i], stride=stride)
+        d = policy.decide(val["observation"][i].astype(np.float32), val["mask"][i])
         pick_se.append(float(np.sum((d.pick - val["pick"][i]) ** 2)))
         place_se.append(float(np.sum((d.place - val["place"][i]) ** 2)))
     pick_mse, place_mse = float(np.mean(pick_se)), float(np.mean(place_se))
@@ -335,7 +336,8 @@ def train(data: str | Path | StoredDataset, out: str | Path, config: TrainConfig
     elif paths["log"].exists():
         paths["log"].unlink()
 
-    policy = make_policy(model)
+    policy = make_policy(model, None if model.config.architecture == "pickplace"
+                         else ExhaustiveSearch(config.validation_stride))
     end = config.steps if stop_after is None else min(config.steps, int(stop_after))
     log = paths["log"].open("a")
     extra_common = {"train_config": config.to_dict(), "data_sha256": data_hash}
@@ -361,7 +363,7 @@ def train(data: str | Path | StoredDataset, out: str | Path, config: TrainConfig
                     log.write(json.dumps({"step": step, "loss": loss_value}) + "\n")
                 if step % config.validate_every == 0 or step == config.steps:
                     model.eval()
-                    metrics = validation_error(policy, stored, config.validation_samples, config.validation_stride)
+                    metrics = validation_error(policy, stored, config.validation_samples)
                     if config.model.architecture == "picktoplace":
                         metrics.update(place_given_pick_error(model, stored))
                     improved = metrics[config.select_on] < best_error

@@ -18,6 +18,8 @@ from typing import Any
 
 import numpy as np
 
+from .geometry import PinholeCamera
+
 #: The grasp intervals' IoU above which a tracked step is the true action it overlaps.
 MATCH_IOU = 0.5
 
@@ -27,17 +29,17 @@ def _interval_iou(a0: int, a1: int, b0: int, b1: int) -> float:
     return (min(a1, b1) - max(a0, b0)) / union if union > 0 else 0.0
 
 
-def _table_cm(camera, pixel, point: dict) -> float:
+def _table_cm(camera: PinholeCamera, pixel, point: dict) -> float:
     """Centimetres on the table between a tracked pixel (seen at the true point's height) and the true point."""
     xy = camera.pixel_to_table(np.asarray(pixel, dtype=np.float64), point["world"][2])[:2]
     return float(np.linalg.norm(xy - np.asarray(point["world"][:2])) * 100)
 
 
-def match_actions(episode, truth: dict, camera, overlap: float = MATCH_IOU) -> list[dict[str, Any]]:
+def match_actions(episode, truth: dict, camera: PinholeCamera, overlap: float = MATCH_IOU) -> list[dict[str, Any]]:
     """One row per matched pair: `action` and `step` (indices into the truth's actions and the
     episode's steps), `iou`, `grasp_frame_error` and `release_frame_error` (tracked minus true
     frame), `pick_px` (camera pixels), `pick_cm` and `place_cm` (on the table). `camera` is the
-    recording's camera model (`CameraInfo.to_camera()`), `truth` the parsed ground_truth.json."""
+    recording's camera (`CameraInfo`, a pinhole camera), `truth` the parsed ground_truth.json."""
     if not 0.0 < overlap <= 1.0:
         raise ValueError(f"overlap must lie in (0, 1], got {overlap}")
     used: set[int] = set()

@@ -3,7 +3,8 @@
 The paper's second stage (notebook 02). The pieces, one job each:
 
 - `observation`: `observe(depth, ir, geometry)`, the one observation function of training and test
-  time, and `ObservationGeometry` (camera pixel <-> 64x64 pixel <-> table point);
+  time (its `ObservationGeometry`, camera pixel <-> 64x64 pixel <-> table point, is
+  `handfold.geometry`'s, exported here too);
 - `labels`: pick and place snapped onto the eroded cloth mask, with the distance moved;
 - `augment`: rotation, flips, scale, depth scale and noise, one `Transform` for image and actions;
 - `heatmaps`: Gaussian targets and pick channels (`HEATMAP_SIGMA`), negative picks;
@@ -17,8 +18,8 @@ from .build import (DatasetConfig, DatasetError, EpisodeLabels, LabelledAction, 
                     build_dataset, label_episode, load_dataset, load_or_build_dataset, resolve_recording)
 from .heatmaps import HEATMAP_SIGMA, NEGATIVE_MIN_DISTANCE, gaussian_heatmap, gaussian_heatmaps, random_negative_pick
 from .labels import EROSION_PX, eroded, snap_to_mask
-from .observation import (HEIGHT_RANGE, IR_THRESHOLD, OBSERVATION_SIZE, Observation, ObservationError,
-                          ObservationGeometry, observe, observe_frame, observe_recording)
+from ..geometry import IR_THRESHOLD, OBSERVATION_SIZE, ObservationGeometry
+from .observation import HEIGHT_RANGE, Observation, ObservationError, observe, observe_frame, observe_recording
 
 __all__ = [
     "AugmentConfig", "DatasetConfig", "DatasetError", "EROSION_PX", "EpisodeLabels", "HEATMAP_SIGMA",

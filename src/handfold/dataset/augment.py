@@ -19,7 +19,7 @@ from dataclasses import asdict, dataclass
 import cv2
 import numpy as np
 
-from .observation import OBSERVATION_SIZE
+from ..geometry import OBSERVATION_SIZE
 
 
 @dataclass(frozen=True)

@@ -39,12 +39,11 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from .. import checks
-
+from ..geometry import OBSERVATION_SIZE, ObservationGeometry
 from .augment import AugmentConfig, augment_action
 from .heatmaps import HEATMAP_SIGMA
 from .labels import EROSION_PX, snap_to_mask
-from .observation import HEIGHT_RANGE, OBSERVATION_SIZE, Observation, ObservationError, ObservationGeometry, \
-    observe_recording
+from .observation import HEIGHT_RANGE, Observation, ObservationError, observe_recording
 
 FORMAT = "handfold-dataset"
 VERSION = 1

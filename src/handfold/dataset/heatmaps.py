@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .observation import OBSERVATION_SIZE
+from ..geometry import OBSERVATION_SIZE
 
 #: Standard deviation (64x64 pixels) of every Gaussian heatmap: targets and pick channels alike.
 HEATMAP_SIGMA = 2.0

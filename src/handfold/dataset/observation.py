@@ -7,26 +7,22 @@ than the paper's per-image min-max) keeps thickness meaningful: one layer of fle
 and a four-layer fold ~0.6 in every image, which is what depth-scale augmentation then varies.
 
 `observe(depth, ir, geometry)` takes depth in metres, the IR image and an `ObservationGeometry`
-(workspace crop, camera distance, IR threshold), so a 320x240 recording and the 640x480 cloth
-world give equivalent observations. `ObservationGeometry` also maps pixels both ways between the
-camera image and the 64x64 observation, and to table points, for the policy.
+(`handfold.geometry`: workspace crop, camera distance, IR threshold), so a 320x240 recording and
+the 640x480 cloth world give equivalent observations.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
-#: Side of the square observation the network sees (64x64, as the paper).
-OBSERVATION_SIZE = 64
+from ..geometry import CameraModel, ObservationGeometry
+
 #: Heights above the table (metres) map to [0, 1] over this range: 1.0 is 5 cm. A crumpled heap
 #: or a four-layer fold of the 8 mm fleece stays below ~4 cm; anything higher is clipped to 1.
 HEIGHT_RANGE = 0.05
-#: Default IR threshold (uint8 intensity) separating cloth from table, as the paper's code.
-IR_THRESHOLD = 30
 #: A mask that covers more than this fraction of the workspace is not a cloth but a bad IR image
 #: (saturated, or a threshold below the table's brightness).
 MAX_MASK_FRACTION = 0.9
@@ -39,71 +35,6 @@ MAX_MISSING_DEPTH = 0.02
 
 class ObservationError(ValueError):
     """A frame that cannot give a trustworthy observation (no cloth, full-frame mask, depth hole)."""
-
-
-@dataclass(frozen=True)
-class ObservationGeometry:
-    """How camera pixels map into the 64x64 observation: the workspace crop and the camera height.
-
-    `crop` = (u0, v0, size) in camera pixels; `distance` = camera to table (metres, along the optical
-    axis of the overhead camera). Pixel centres sit at integer coordinates in both images; points
-    are (x, y) = (column, row), as camera pixels are (u, v).
-    """
-
-    crop: tuple[int, int, int]
-    distance: float
-    ir_threshold: int = IR_THRESHOLD
-    size: int = OBSERVATION_SIZE
-
-    def __post_init__(self) -> None:
-        if len(self.crop) != 3 or int(self.crop[2]) <= 0:
-            raise ValueError(f"crop must be (u0, v0, size) with size > 0, got {self.crop}")
-        if not (math.isfinite(self.distance) and self.distance > 0):
-            raise ValueError(f"distance must be a positive number of metres, got {self.distance}")
-        if self.size <= 0:
-            raise ValueError(f"size must be positive, got {self.size}")
-        object.__setattr__(self, "crop", tuple(int(v) for v in self.crop))
-
-    @staticmethod
-    def of(camera, size: int = OBSERVATION_SIZE) -> "ObservationGeometry":
-        """From a `handfold.world.Camera` or a recording's `CameraInfo`."""
-        if hasattr(camera, "workspace_crop") and hasattr(camera, "config"):  # world Camera
-            return ObservationGeometry(tuple(camera.workspace_crop()), float(camera.config.distance),
-                                       IR_THRESHOLD, size)
-        if hasattr(camera, "crop") and hasattr(camera, "distance"):  # recording CameraInfo
-            return ObservationGeometry(tuple(camera.crop()), float(camera.distance),
-                                       int(getattr(camera, "ir_threshold", IR_THRESHOLD)), size)
-        raise TypeError(f"need a handfold.world.Camera or a recording CameraInfo, got {type(camera).__name__}")
-
-    @property
-    def scale(self) -> float:
-        """Observation pixels per camera pixel."""
-        return self.size / self.crop[2]
-
-    def to_observation(self, uv) -> np.ndarray:
-        """Camera pixels (..., 2) -> observation pixels (..., 2), continuous (not rounded)."""
-        uv = np.asarray(uv, dtype=np.float64)
-        origin = np.array(self.crop[:2], dtype=np.float64)
-        return (uv - origin + 0.5) * self.scale - 0.5
-
-    def to_camera(self, xy) -> np.ndarray:
-        """Observation pixels (..., 2) -> camera pixels (..., 2): the inverse of `to_observation`."""
-        xy = np.asarray(xy, dtype=np.float64)
-        origin = np.array(self.crop[:2], dtype=np.float64)
-        return (xy + 0.5) / self.scale - 0.5 + origin
-
-    def to_table(self, xy, camera, observation: "Observation | None" = None) -> np.ndarray:
-        """Observation pixels (..., 2) -> table points (..., 2) in metres, through `camera`.
-
-        With `observation`, the ray meets the cloth's surface at the observed height (what a robot
-        reaching for that pixel touches); without, the table plane.
-        """
-        xy = np.asarray(xy, dtype=np.float64)
-        height = 0.0
-        if observation is not None:
-            idx = np.clip(np.rint(xy).astype(int), 0, self.size - 1)
-            height = observation.height_m[idx[..., 1], idx[..., 0]]
-        return camera.pixel_to_table(self.to_camera(xy), height)[..., :2]
 
 
 @dataclass(frozen=True)
@@ -186,7 +117,7 @@ def observe(depth: np.ndarray, ir: np.ndarray, geometry: ObservationGeometry) ->
     return Observation(depth=value, mask=mask, filled=n_missing)
 
 
-def observe_frame(frame, camera) -> Observation:
+def observe_frame(frame, camera: CameraModel) -> Observation:
     """The observation of a cloth-world `Frame` seen by `camera` (what the policy does at test time)."""
     return observe(frame.depth, frame.ir, ObservationGeometry.of(camera))
 

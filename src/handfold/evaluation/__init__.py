@@ -18,8 +18,9 @@ The pieces, one job each:
 
 from .diagnostics import (PHASES, WITHIN_PX, action_phases, format_human_pick_rows, format_place_rows, human_pick_rows,
                           place_given_pick, place_rows)
-from .methods import (CHECKPOINT_DIR, LEARNED_METHODS, METHOD_LABELS, METHODS, PAPER_METHODS, HumanPickActor,
-                      RandomPolicy, check_method, default_checkpoint, load_policy, make_actor, resolve_checkpoint)
+from .methods import (CHECKPOINT_DIR, LEARNED_METHODS, METHOD_LABELS, METHODS, PAPER_METHODS, Actor, HumanPickActor,
+                      PolicyActor, check_method, default_checkpoint, load_policy, make_actor, policy_record,
+                      resolve_checkpoint)
 from .protocol import (DEFAULT_RUNS, DEFAULT_STEPS, HELDOUT_SEED, SMOOTH_SEED, TASK_LABELS, TASKS, EpisodeRecord, EpisodeSpec,
                        Evaluation, StepRecord, check_task, episode_seed, episode_specs, evaluate, evaluate_protocol,
                        initial_state, load_evaluation, load_protocol, protocol_document, run_episode, run_episodes,
@@ -28,13 +29,13 @@ from .tables import (PAPER_RESULTS, compare_learned, format_smoothing, format_ta
                      wilson_interval)
 
 __all__ = [
-    "CHECKPOINT_DIR", "DEFAULT_RUNS", "DEFAULT_STEPS", "EpisodeRecord", "EpisodeSpec", "Evaluation", "HumanPickActor",
-    "LEARNED_METHODS", "METHODS", "METHOD_LABELS", "PAPER_METHODS", "PAPER_RESULTS", "PHASES", "RandomPolicy",
+    "Actor", "CHECKPOINT_DIR", "DEFAULT_RUNS", "DEFAULT_STEPS", "EpisodeRecord", "EpisodeSpec", "Evaluation", "HumanPickActor",
+    "LEARNED_METHODS", "METHODS", "METHOD_LABELS", "PAPER_METHODS", "PAPER_RESULTS", "PHASES", "PolicyActor",
     "HELDOUT_SEED", "SMOOTH_SEED", "StepRecord", "TASKS", "TASK_LABELS", "WITHIN_PX", "action_phases", "check_method",
     "check_task", "compare_learned",
     "default_checkpoint", "episode_seed", "episode_specs", "evaluate", "evaluate_protocol", "format_human_pick_rows",
     "format_place_rows", "format_smoothing", "format_table", "human_pick_rows", "initial_state", "load_evaluation",
-    "load_policy", "load_protocol", "make_actor", "place_given_pick", "place_rows", "protocol_document",
+    "load_policy", "load_protocol", "make_actor", "place_given_pick", "place_rows", "policy_record", "protocol_document",
     "resolve_checkpoint", "run_episode", "run_episodes", "save_evaluation", "save_protocol", "smoothing_rows",
     "summarize", "table_rows", "task_configurations", "wilson_interval",
 ]

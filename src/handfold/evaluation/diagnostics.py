@@ -88,12 +88,12 @@ def place_given_pick(checkpoint: str | Path, dataset: str | Path, splits: Sequen
 
     from ..dataset import load_dataset, snap_to_mask
     from ..models import load_checkpoint, read_checkpoint
-    from ..policy import PickPlacePolicy, Policy
+    from ..policy import ExhaustiveSearch, PickPlacePolicy, PickToPlacePolicy
 
     if limit is not None and int(limit) < 1:
         raise ValueError(f"limit must be >= 1, got {limit}")
     model, _ = load_checkpoint(checkpoint, "picktoplace")
-    policy = Policy(model, search="exhaustive")
+    policy = PickToPlacePolicy(model, ExhaustiveSearch())
     baseline = PickPlacePolicy(load_checkpoint(pickplace, "pickplace")[0]) if pickplace is not None else None
     stored = load_dataset(dataset)
     trained_on, content = read_checkpoint(checkpoint).get("data_sha256"), stored.manifest["content_sha256"]

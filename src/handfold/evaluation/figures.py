@@ -219,7 +219,7 @@ def plot_place_given_pick(checkpoint, dataset, rows: Sequence[dict], split: str 
 
     from ..dataset import load_dataset, snap_to_mask
     from ..models import load_checkpoint
-    from ..policy import Policy
+    from ..policy import ExhaustiveSearch, PickToPlacePolicy
     from .diagnostics import PHASES
 
     chosen = []
@@ -231,7 +231,7 @@ def plot_place_given_pick(checkpoint, dataset, rows: Sequence[dict], split: str 
     if not chosen:
         raise ValueError(f"no rows of split {split!r} to show")
     arrays = load_dataset(dataset)[split]
-    policy = Policy(load_checkpoint(checkpoint, "picktoplace")[0], search="exhaustive")
+    policy = PickToPlacePolicy(load_checkpoint(checkpoint, "picktoplace")[0], ExhaustiveSearch())
     fig, ax = plt.subplots(2, len(chosen), figsize=(3.2 * len(chosen), 6.4), squeeze=False)
     for col, r in enumerate(chosen):
         i = r["sample"]

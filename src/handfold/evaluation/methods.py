@@ -1,7 +1,9 @@
 """The methods an evaluation episode runs: Human, PickToPlace, Pick+Place and Random.
 
-Each method is an *actor*: `act(world)` chooses one pick-and-place for the cloth the world holds now,
-executes it, and returns what it did as a JSON-able dict (None once the method has finished).
+Each method is an `Actor`: `act(world)` chooses one pick-and-place for the cloth the world holds
+now, executes it, and returns what it did as a JSON-able dict (None once the method has finished).
+The learned methods and Random are `handfold.policy` policies run by `PolicyActor`, which hands
+them a rendered camera frame and the camera model, never the world.
 
 - **Human** is the seeing demonstrator (`handfold.world.SeeingDemonstrator`), the world's stand-in
   for the paper's human and the demonstrator that made the shipped recordings: it is handed the
@@ -9,14 +11,14 @@ executes it, and returns what it did as a JSON-able dict (None once the method h
   particles, and it stops once it has folded twice.
 - **PickToPlace** and **Pick+Place** are the learned policies of `handfold.policy`: they see only the
   camera's frame, through the dataset's observation function, exactly as at training time.
-- **Random** is the floor: a uniformly random pick on the cloth mask and a uniformly random place in
-  the workspace (64x64 observation pixels), mapped to the table as the learned policies' are.
+- **Random** is the floor (`handfold.policy.RandomPolicy`): a uniformly random pick on the cloth
+  mask and a uniformly random place in the workspace, mapped to the table as the learned policies' are.
 - **oracle** is the privileged planner (`handfold.world.ScriptedDemonstrator`), for comparison only:
   it reads the particles (which side is up, which particle is which) and looks ahead on copies of
   the simulation, so what it does cannot be imitated from the camera. Not one of the paper's rows.
 - **human_pick** is a diagnostic, not one of the paper's methods (`PAPER_METHODS`): the demonstrator
   chooses the pick it would make on the frame it is shown, and PickToPlace's network chooses the
-  place for that pick from the same frame (`Policy.place_given`). It separates the two halves of
+  place for that pick from the same frame (`PickToPlacePolicy.place_given`). It separates the two halves of
   PickToPlace: if the full task still fails with the demonstrator's picks, the place prediction is
   what falls short, not the rule that picks.
 
@@ -26,16 +28,15 @@ Learned methods load their checkpoint with `handfold.models.load_checkpoint` (we
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
-from ..dataset import OBSERVATION_SIZE, Observation
 from ..io import shipped_data
 from ..world import ClothWorld, ScriptedDemonstrator, SeeingDemonstrator
 
-if TYPE_CHECKING:  # the policy module imports torch; methods import it only for learned methods
-    from ..policy import Policy
+if TYPE_CHECKING:  # the policy module imports torch; methods import it only when an actor needs a policy
+    from ..policy import PickToPlacePolicy, Policy, PolicyAction
 
 #: Method names, in the order tables list them.
 METHODS = ("human", "picktoplace", "pickplace", "random", "human_pick", "oracle")
@@ -92,37 +93,6 @@ def load_policy(method: str, checkpoint: str | Path):
     return make_policy(model)
 
 
-class RandomPolicy:
-    """Uniform random pick on the cloth mask, uniform random place in the workspace (the floor).
-
-    Has the learned policies' interface (`decide`, `act`), so an episode runs it the same way.
-    """
-
-    def __init__(self, seed: int, size: int = OBSERVATION_SIZE) -> None:
-        self.rng = np.random.default_rng(seed)
-        self.size = int(size)
-
-    def decide(self, observation: Observation, mask=None, stride: int | None = None):
-        """A random pick on `observation`'s mask and a random place anywhere (64x64 pixels)."""
-        from ..policy import Decision, candidate_picks
-
-        mask = observation.mask if mask is None else np.asarray(mask, dtype=bool)
-        picks = candidate_picks(mask)  # raises ValueError for an empty mask
-        pick = picks[int(self.rng.integers(len(picks)))].copy()
-        place = self.rng.integers(0, self.size, size=2).astype(np.int64)
-        uniform = np.full((self.size, self.size), 1.0 / mask.sum(), np.float32)
-        pick_scores = np.where(mask, uniform, np.nan).astype(np.float32)
-        place_map = np.full((self.size, self.size), 1.0 / self.size**2, np.float32)
-        return Decision(pick=pick, place=place, score=float(pick_scores[pick[1], pick[0]]),
-                        pick_scores=pick_scores, place_map=place_map)
-
-    def act(self, frame, camera):
-        """As `handfold.policy.Policy.act`: observe, decide, map to camera pixels and table points."""
-        from ..policy import act_on_frame
-
-        return act_on_frame(self, frame, camera)
-
-
 def _on_table(world: ClothWorld, xy: np.ndarray) -> tuple[np.ndarray, bool]:
     """`xy` clipped into the table (a robot cannot reach past it); whether it had to be."""
     half = world.config.table.half - 1e-6
@@ -130,10 +100,33 @@ def _on_table(world: ClothWorld, xy: np.ndarray) -> tuple[np.ndarray, bool]:
     return clipped, bool(np.any(clipped != xy))
 
 
-class PolicyActor:
-    """Runs a policy with `act(frame, camera)` (learned or random) on the world's camera frames."""
+class Actor(Protocol):
+    """What an evaluation episode runs: `act(world)` chooses one pick-and-place for the cloth the
+    world holds now, executes it and returns its episode record (`policy_record` for a policy's,
+    a demonstrator's own otherwise), or None once the method has finished."""
 
-    def __init__(self, policy) -> None:
+    def act(self, world: ClothWorld) -> dict | None: ...
+
+
+def policy_record(world: ClothWorld, action: "PolicyAction") -> tuple[dict, np.ndarray, np.ndarray]:
+    """The episode record of a policy's action on `world`, and its pick and place clipped into the
+    table (a robot cannot reach past it; the record says so when they had to be)."""
+    pick, pick_clipped = _on_table(world, action.pick_xy)
+    place, place_clipped = _on_table(world, action.place_xy)
+    decision = action.decision
+    record = {"pick_xy": pick.tolist(), "place_xy": place.tolist(), "grasp_width": float(action.grasp_width),
+              "pick_px": [int(v) for v in decision.pick], "place_px": [int(v) for v in decision.place],
+              "score": float(decision.score)}
+    if pick_clipped or place_clipped:
+        record["clipped_to_table"] = True
+    return record, pick, place
+
+
+class PolicyActor:
+    """Runs a `handfold.policy.Policy` (learned or random) on the world's camera frames: the policy
+    is handed a rendered frame and the camera model, never the world."""
+
+    def __init__(self, policy: "Policy") -> None:
         self.policy = policy
 
     def act(self, world: ClothWorld) -> dict:
@@ -143,14 +136,7 @@ class PolicyActor:
         cloth left as it was) when the action would make the simulation diverge.
         """
         action = self.policy.act(world.render(), world.camera)
-        pick, pick_clipped = _on_table(world, action.pick_xy)
-        place, place_clipped = _on_table(world, action.place_xy)
-        decision = action.decision
-        record = {"pick_xy": pick.tolist(), "place_xy": place.tolist(), "grasp_width": float(action.grasp_width),
-                  "pick_px": [int(v) for v in decision.pick], "place_px": [int(v) for v in decision.place],
-                  "score": float(decision.score)}
-        if pick_clipped or place_clipped:
-            record["clipped_to_table"] = True
+        record, pick, place = policy_record(world, action)
         world.pick_and_place(pick, place, float(action.grasp_width))
         return record
 
@@ -201,13 +187,13 @@ class HumanPickActor:
     have, and finishes after its second fold.
     """
 
-    def __init__(self, world: ClothWorld, seed: int, max_actions: int, policy: "Policy") -> None:
+    def __init__(self, world: ClothWorld, seed: int, max_actions: int, policy: "PickToPlacePolicy") -> None:
         self.demonstrator = SeeingDemonstrator.for_world(world, seed=seed, max_actions=max_actions)
         self.policy = policy
 
     def act(self, world: ClothWorld) -> dict | None:
         from ..dataset import ObservationGeometry, observe_frame, snap_to_mask
-        from ..policy import decision_grasp_width
+        from ..policy import policy_action
         from ..world import View
 
         demonstrator = self.demonstrator
@@ -220,24 +206,17 @@ class HumanPickActor:
         geometry = ObservationGeometry.of(camera, self.policy.size)
         seen = geometry.to_observation(camera.table_to_pixel(intended.pick))
         pick_px, snapped = snap_to_mask(seen, observation.mask, erosion=0)  # ValueError for an empty mask
-        decision = self.policy.place_given(observation, pick_px)
-        pick, pick_clipped = _on_table(world, geometry.to_table(decision.pick, camera, observation))
-        place, place_clipped = _on_table(world, geometry.to_table(decision.place, camera, observation))
-        width = decision_grasp_width(observation, decision, geometry, camera)
+        action = policy_action(observation, self.policy.place_given(observation, pick_px), camera)
+        record, pick, place = policy_record(world, action)
         intended_px = geometry.to_observation(camera.table_to_pixel(intended.place))
-        record = {"pick_xy": pick.tolist(), "place_xy": place.tolist(), "grasp_width": float(width),
-                  "pick_px": [int(v) for v in decision.pick], "place_px": [int(v) for v in decision.place],
-                  "score": float(decision.score), "phase": intended.phase,
-                  "pick_snap_px": snapped,
-                  "human_place_xy": intended.place.tolist(), "human_place_px": [float(v) for v in intended_px]}
-        if pick_clipped or place_clipped:
-            record["clipped_to_table"] = True
-        world.pick_and_place(pick, place, width)
+        record.update({"phase": intended.phase, "pick_snap_px": snapped, "human_place_xy": intended.place.tolist(),
+                       "human_place_px": [float(v) for v in intended_px]})
+        world.pick_and_place(pick, place, float(action.grasp_width))
         demonstrator.advance(intended)
         return record
 
 
-def make_actor(method: str, world: ClothWorld, seed: int, max_actions: int, checkpoint: str | None = None):
+def make_actor(method: str, world: ClothWorld, seed: int, max_actions: int, checkpoint: str | None = None) -> Actor:
     """The actor of `method` for one episode on `world` (seeded; `checkpoint` for learned methods)."""
     check_method(method)
     if method == "human":
@@ -245,6 +224,8 @@ def make_actor(method: str, world: ClothWorld, seed: int, max_actions: int, chec
     if method == "oracle":
         return OracleActor(world, seed, max_actions)
     if method == "random":
+        from ..policy import RandomPolicy
+
         return PolicyActor(RandomPolicy(seed))
     if checkpoint is None:
         raise ValueError(f"method {method!r} needs a checkpoint (see resolve_checkpoint)")

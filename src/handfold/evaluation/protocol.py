@@ -65,13 +65,10 @@ SMOOTH_SEED = 2000
 HELDOUT_SEED = 40000
 #: Side (pixels) of the RGB snapshots of the workspace an episode keeps with `keep_images`.
 SNAPSHOT_SIZE = 128
-#: Seconds of one full-task episode per method (one core of a 2-core CPU, the shipped width-8
-#: checkpoints), to start the long ones first; only the order matters. human_pick: 104 s an episode
-#: when it planned with the privileged planner (two workers on a 2-core AMD EPYC; with the seeing
-#: demonstrator, 6 episodes of 15 steps took 45 s on two workers in notebook 04); human
-#: (the seeing demonstrator): 32 crumpled episodes in 105 s on two workers of the same EPYC (the
-#: others were measured on an Intel Xeon with AMX).
-_COST = {"human": 6.6, "picktoplace": 10.8, "pickplace": 3.9, "random": 4.8, "human_pick": 100.0, "oracle": 20.5}
+#: The methods, slowest episode first: a pool of workers starts the long episodes first so that
+#: none is left running alone at the end (the measured seconds behind the order: docs/design.md,
+#: section 8).
+SLOWEST_FIRST = ("human_pick", "oracle", "picktoplace", "human", "random", "pickplace")
 FORMAT = "handfold-evaluation"
 PROTOCOL_FORMAT = "handfold-evaluation-protocol"
 VERSION = 1
@@ -314,7 +311,7 @@ def run_episodes(specs: Sequence[EpisodeSpec], workers: int | None = None, progr
     workers = default_workers() if workers is None else workers
     if not (isinstance(workers, (int, np.integer)) and workers >= 1):
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
-    order = sorted(range(len(specs)), key=lambda i: -_COST[specs[i].method])
+    order = sorted(range(len(specs)), key=lambda i: SLOWEST_FIRST.index(specs[i].method))
     records: list[EpisodeRecord | None] = [None] * len(specs)
     with tqdm(total=len(specs), desc=desc, unit="episode", file=sys.stderr, disable=not progress) as bar:
         if workers == 1 or len(specs) <= 1:

@@ -17,7 +17,8 @@ import cv2
 import numpy as np
 
 from ..dataset.observation import ObservationError
-from ..world import Camera, Frame, cloth_mask, episode_success, paper_grasp_width
+from ..geometry import paper_grasp_width
+from ..world import Camera, Frame, cloth_mask, episode_success
 from .arm import Robot, execute_plan
 from .calibration import Calibration
 from .primitive import Plan, PrimitiveConfig, UnsafePlanError, Workspace, plan_pick_and_place
@@ -88,7 +89,7 @@ def path_clearance(frame: Frame, camera: Camera, pick_uv, place_uv, band: float 
     """
     mask = cloth_mask(frame.ir)
     height = np.where(mask, np.nan_to_num(camera.height_from_depth(frame.depth), nan=0.0), 0.0)
-    band_px = max(1, int(round(band * camera.config.fx / camera.config.distance)))
+    band_px = max(1, int(round(band * camera.pinhole.fx / camera.pinhole.distance)))
     line = np.zeros(mask.shape, dtype=np.uint8)
     a = tuple(int(round(v)) for v in np.asarray(pick_uv, dtype=np.float64))
     b = tuple(int(round(v)) for v in np.asarray(place_uv, dtype=np.float64))
@@ -103,7 +104,7 @@ def choose_grasp_width(frame: Frame, camera: Camera, pick_uv, place_uv) -> float
     paper's pixels (1.3 cm) of the cloth mask's edge or the place lands on the cloth, else the
     7 mm top-layer pinch. On the full-resolution IR mask (the policy does the same on its 64x64 one)."""
     mask = cloth_mask(frame.ir)
-    pixel_size = camera.config.distance / camera.config.fx
+    pixel_size = camera.pinhole.distance / camera.pinhole.fx
     pick = np.rint(np.asarray(pick_uv, dtype=np.float64)).astype(int)
     place = np.rint(np.asarray(place_uv, dtype=np.float64)).astype(int)
     return float(paper_grasp_width(mask, (pick[1], pick[0]), (place[1], place[0]), pixel_size))
@@ -115,7 +116,7 @@ def run_policy(policy, robot: Robot, camera: CameraSource, steps: int = 15, *, c
     """Run `policy` on `robot` for `steps` pick-and-places, observing through `camera`.
 
     `policy.act(frame, camera.camera)` must return an object with `pick_uv`, `place_uv` (camera
-    pixels) and `grasp_width` (metres), as `handfold.policy.Policy` does. `measure(frame)`, if given,
+    pixels) and `grasp_width` (metres), as a `handfold.policy.Policy`'s `PolicyAction` does. `measure(frame)`, if given,
     scores each frame (e.g. `SimulatedCamera.measure`). An unsafe plan or a frame without cloth ends
     the episode early, with the reason in `stopped`.
     """

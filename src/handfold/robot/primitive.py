@@ -22,7 +22,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from ..world.actions import NARROW_GRASP, WIDE_GRASP
+from ..geometry import NARROW_GRASP, WIDE_GRASP
 
 #: Waypoint motions: a straight-line move, a guarded descent that stops at the first contact, or a
 #: gripper action with the arm standing still.

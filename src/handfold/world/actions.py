@@ -12,17 +12,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-import cv2
 import numpy as np
 
+from ..geometry import NARROW_GRASP, WIDE_GRASP
 from .physics import ClothSim, ClothState
-
-#: The paper's two grasp widths (metres): a top-layer pinch and a wide, all-layer grasp.
-NARROW_GRASP = 0.007
-WIDE_GRASP = 0.03
-#: The paper's "within a small pixel threshold of the mask edge": 10 px of its 300 px, 40 cm crop.
-EDGE_DISTANCE = 0.40 * 10 / 300
-
 
 @dataclass
 class ActionResult:
@@ -165,21 +158,3 @@ def pick_and_place(
     else:
         settle_steps = sim.settle(state)
     return ActionResult(start, end, grasp_width, grasped, steps, settle_steps, path, frames, frame_gripper)
-
-
-def paper_grasp_width(mask: np.ndarray, pick_rc: tuple[int, int], place_rc: tuple[int, int],
-                      pixel_size: float) -> float:
-    """The paper's grasp-width heuristic on a top-down cloth mask (rows, columns; metres/pixel).
-
-    Wide when the pick is within ~1.3 cm of the mask's edge (grasping all layers from the edge in,
-    as folding needs) or when the place lands on the cloth; a narrow top-layer pinch otherwise
-    (smoothing a wrinkle without dragging the layers below).
-    """
-    mask = np.asarray(mask, dtype=bool)
-    h, w = mask.shape
-    for name, (r, c) in (("pick", pick_rc), ("place", place_rc)):
-        if not (0 <= r < h and 0 <= c < w):
-            raise ValueError(f"{name} pixel {(r, c)} lies outside the {h}x{w} mask")
-    inside = cv2.distanceTransform(np.pad(mask, 1).astype(np.uint8), cv2.DIST_L2, 5)[1:-1, 1:-1]
-    near_edge = mask[pick_rc] and inside[pick_rc] * pixel_size <= EDGE_DISTANCE
-    return WIDE_GRASP if (near_edge or mask[place_rc]) else NARROW_GRASP

@@ -1,4 +1,4 @@
-"""The overhead RGB-D-IR camera: one place for pixel <-> table conversions and rendering.
+"""The overhead RGB-D-IR camera: a pinhole camera (`handfold.geometry`) that renders the cloth.
 
 The camera looks straight down at the table. Its frame has x along the image's columns, y along
 its rows (downwards in the image) and z along the optical axis (downwards in the world). Depth is
@@ -18,10 +18,11 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from ..geometry import IR_THRESHOLD, PinholeCamera
 from .config import CameraConfig, TableConfig
 
 #: IR intensity threshold that separates cloth (bright) from table (dark), as the paper's code.
-IR_CLOTH_THRESHOLD = 30
+IR_CLOTH_THRESHOLD = IR_THRESHOLD
 
 TABLE_RGB = np.array([176.0, 184.0, 190.0])  # light grey foam
 BENCH_RGB = np.array([92.0, 84.0, 76.0])  # the bench around the workspace
@@ -97,70 +98,51 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 
 class Camera:
-    """Pinhole camera above the table; converts between pixels and table points and renders."""
+    """The cloth world's overhead camera: a `handfold.geometry.PinholeCamera` (pixel <-> table)
+    with sensor noise and depth units, which renders the cloth."""
+
+    #: IR threshold of the cloth mask (a `handfold.geometry.CameraModel`).
+    ir_threshold = IR_CLOTH_THRESHOLD
 
     def __init__(self, config: CameraConfig | None = None, table: TableConfig | None = None) -> None:
         self.config = config or CameraConfig()
         self.table = table or TableConfig()
         c = self.config
-        cy, sy = math.cos(c.yaw), math.sin(c.yaw)
+        #: the camera's pinhole model: all pixel <-> table geometry goes through it
+        self.pinhole = PinholeCamera(width=c.image_width, height=c.image_height, fx=c.fx, fy=c.fy, cx=c.cx,
+                                     cy=c.cy, distance=c.distance, x=c.x, y=c.y, yaw=c.yaw,
+                                     table_size=self.table.size)
         # rows: camera axes expressed in world coordinates
-        self.rotation = np.array([[cy, sy, 0.0], [sy, -cy, 0.0], [0.0, 0.0, -1.0]])
-        self.position = np.array([c.x, c.y, c.distance])
-        self.intrinsics = np.array([[c.fx, 0.0, c.cx], [0.0, c.fy, c.cy], [0.0, 0.0, 1.0]])
+        self.rotation = self.pinhole.rotation
+        self.position = self.pinhole.position
+        self.intrinsics = self.pinhole.intrinsics
         self._on_table = self._table_pixels()
 
     @property
     def image_size(self) -> tuple[int, int]:
         """(height, width) in camera pixels."""
-        return self.config.image_height, self.config.image_width
+        return self.pinhole.image_size
 
     def project(self, points: np.ndarray) -> np.ndarray:
         """World points (..., 3) in metres -> (..., 3) of (u, v) camera pixels and depth (m)."""
-        pts = np.asarray(points, dtype=np.float64)
-        cam = (pts - self.position) @ self.rotation.T
-        z = cam[..., 2]
-        if np.any(z <= 1e-6):
-            raise ValueError("a point lies at or above the camera; cannot project it")
-        u = self.config.fx * cam[..., 0] / z + self.config.cx
-        v = self.config.fy * cam[..., 1] / z + self.config.cy
-        return np.stack([u, v, z], axis=-1)
+        return self.pinhole.project(points)
 
     def pixel_to_table(self, pixels: np.ndarray, height: float | np.ndarray = 0.0) -> np.ndarray:
         """Camera pixels (..., 2) -> world (..., 3) on the horizontal plane `height` m above the table."""
-        px = np.asarray(pixels, dtype=np.float64)
-        if px.shape[-1] != 2:
-            raise ValueError(f"pixels must have a last dimension of 2 (u, v), got shape {px.shape}")
-        if not np.all(np.isfinite(px)):
-            raise ValueError(f"pixel coordinates must be finite, got {px.tolist()}")
-        z = self.config.distance - np.asarray(height, dtype=np.float64)
-        xc = (px[..., 0] - self.config.cx) * z / self.config.fx
-        yc = (px[..., 1] - self.config.cy) * z / self.config.fy
-        cam = np.stack([xc, yc, np.broadcast_to(z, xc.shape)], axis=-1)
-        return cam @ self.rotation + self.position
+        return self.pinhole.pixel_to_table(pixels, height)
 
     def table_to_pixel(self, points: np.ndarray) -> np.ndarray:
         """World points (..., 3) or table points (..., 2, taken at height 0) -> camera pixels (..., 2)."""
-        pts = np.asarray(points, dtype=np.float64)
-        if pts.shape[-1] == 2:
-            pts = np.concatenate([pts, np.zeros(pts.shape[:-1] + (1,))], axis=-1)
-        return self.project(pts)[..., :2]
+        return self.pinhole.table_to_pixel(points)
 
     def workspace_crop(self) -> tuple[int, int, int]:
         """(u0, v0, size): the square of camera pixels that holds the table, for cropping."""
-        h = self.table.half
-        corners = np.array([[-h, -h], [h, -h], [h, h], [-h, h]])
-        uv = self.table_to_pixel(corners)
-        u0, v0 = np.floor(uv.min(axis=0)).astype(int)
-        u1, v1 = np.ceil(uv.max(axis=0)).astype(int)
-        size = int(max(u1 - u0, v1 - v0))
-        height, width = self.image_size
-        if u0 < 0 or v0 < 0 or u0 + size > width or v0 + size > height:
-            raise ValueError(
-                f"the table does not fit in the {width}x{height} image (crop {u0},{v0} size {size}); "
-                "move the camera back or widen its field of view"
-            )
-        return int(u0), int(v0), size
+        return self.pinhole.table_square()
+
+    @property
+    def workspace(self) -> tuple[int, int, int]:
+        """The workspace square (u0, v0, size), as a `handfold.geometry.CameraModel` gives it."""
+        return self.pinhole.table_square()
 
     def crop(self, image: np.ndarray) -> np.ndarray:
         """Cut the workspace square out of a full camera image."""

@@ -18,7 +18,7 @@ import numpy as np
 from gymnasium import spaces
 
 from . import initial
-from .actions import NARROW_GRASP, WIDE_GRASP, paper_grasp_width
+from ..geometry import NARROW_GRASP, WIDE_GRASP, paper_grasp_width
 from .config import WorldConfig
 from .metrics import is_success
 from .world import METRIC_SIZE, ClothWorld

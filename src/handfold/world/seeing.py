@@ -8,62 +8,136 @@ or the particles, so every demonstration it makes is a function of the observati
 
 It works on a top-down map of the table (`TopDown`: 2.5 mm cells, the cloth mask from the IR image,
 the height above the table from depth) and remembers two things between moves, as a person keeps
-the goal in mind: the square it means to lay the cloth out in, and the first fold's crease.
+the goal in mind: the square it means to lay the cloth out in, and the first fold's crease. Its
+numbers are one `SeeingSettings`; its planning is two planners that `SeeingDemonstrator` composes:
 
-- **Target square** (`fit_square`): a square of the cloth's size turned to the outline's straight
-  edges (the 4-fold mean direction of the mask's gradient, +-6 degrees), shifted up to 6 cm along
-  each of its axes from the cloth's mass centre (the height-weighted centroid: thicker means more cloth) where it covers most
-  of the cloth while its sides run along most of the cloth's outline: a cloth folded in half lies in
-  one half of its square with three sides on the square's, not in the middle. The square's centre is
-  kept within `CENTRE_RANGE` of the table's centre in x and y and replaced only when a refit overlaps clearly better.
-- **Smoothing**, until the visible coverage reaches `SMOOTH_COVERAGE`: the largest gap of the square
-  not covered by cloth is filled by pulling the outline point nearest its deepest point across it,
-  to that point and `OVERSHOOT` beyond. The pick sits just inside the outline, where the paper's rule grasps
-  every layer.
-- **Folding**: the cloth's corners are the points of the mask reaching farthest out along the
-  square's diagonals; the first fold lays a corner (drawn at random) on the opposite one. The
-  second fold finds the triangle on the view (its smallest enclosing triangle), takes the vertices
-  nearest the first crease's ends and lays one on the other.
+- **Target square** (`SmoothingPlanner.fit_square`): a square of the cloth's size turned to the
+  outline's straight edges (the 4-fold mean direction of the mask's gradient, +-6 degrees), shifted
+  up to 6 cm along each of its axes from the cloth's mass centre (the height-weighted centroid:
+  thicker means more cloth) where it covers most of the cloth while its sides run along most of the
+  cloth's outline: a cloth folded in half lies in one half of its square with three sides on the
+  square's, not in the middle. The square's centre is kept within `SeeingSettings.centre_range` of
+  the table's centre in x and y and replaced only when a refit overlaps clearly better
+  (`SeeingSettings.refit_margin`).
+- **Smoothing** (`SmoothingPlanner`), until the visible coverage reaches
+  `SeeingSettings.smooth_coverage`: the largest gap of the square not covered by cloth is filled by
+  pulling the outline point nearest its deepest point across it, to that point and
+  `SeeingSettings.overshoot` beyond. The pick sits just inside the outline, where the paper's rule
+  grasps every layer.
+- **Folding** (`FoldingPlanner`): the cloth's corners are the points of the mask reaching farthest
+  out along the square's diagonals; the first fold lays a corner (drawn at random) on the opposite
+  one. The second fold finds the triangle on the view (its smallest enclosing triangle), takes the
+  vertices nearest the first crease's ends and lays one on the other.
 
 The grasp width follows the paper's rule on the 64x64 observation (`paper_grasp_width`), as the
-robot's does, so what is demonstrated is what a learned policy executes. The constants were tuned
-on crumpled seeds 5000-5031 and flat seeds 300-323, which no recording, evaluation or
+robot's does, so what is demonstrated is what a learned policy executes. The settings' defaults were
+tuned on crumpled seeds 5000-5031 and flat seeds 300-323, which no recording, evaluation or
 `benchmarks/demonstrator.py` run uses.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
-from .actions import paper_grasp_width
+from ..checks import number
+from ..geometry import ObservationGeometry
 from .camera import IR_CLOTH_THRESHOLD, Camera, Frame
 from .demonstrator import Action
 
-#: Visible coverage (mask area over the nominal cloth area) at which smoothing stops and folding starts.
-SMOOTH_COVERAGE = 0.96
-#: Side of one cell of the top-down map (metres).
-CELL = 0.0025
-#: How far inside the outline a pull picks (metres): on the cloth for sure, and within the paper's
-#: edge distance, so the fingers take every layer there (a wide grasp).
-PICK_INSET = 0.003
-#: How far past the gap's far side a pull carries the cloth edge (metres): it drags back on release.
-OVERSHOOT = 0.02
-#: Gaps smaller than this (square metres) are not worth a move.
-MIN_GAP = 0.0004
-#: How far (metres, in x and in y) the target square's centre may lie from the table's centre: a person lays the
-#: cloth out in the middle of the workspace, so pulls bring a drifting cloth back rather than off it.
-CENTRE_RANGE = 0.05
-#: A refitted square replaces the remembered one only when it overlaps the mask this much better.
-REFIT_MARGIN = 0.02
-#: Fold insets (metres): how far inside its corner a fold picks and how far short of the target
-#: corner it places (negative: beyond it; the carried cloth drapes as it is laid down), and the
-#: sideways offset of the second fold's place (negative: away from the triangle's apex).
-FOLD1_PICK_INSET, FOLD1_PLACE_INSET = 0.004, 0.015
-FOLD2_PICK_INSET, FOLD2_PLACE_INSET, FOLD2_LATERAL = 0.015, -0.01, -0.02
+#: A planned move before its grasp width is decided: (pick, place) table points in metres.
+Move = tuple[np.ndarray, np.ndarray]
+
+
+def _plain(value: object) -> object:
+    """A NumPy scalar as the Python number it holds; anything else as it is."""
+    return value.item() if isinstance(value, np.generic) else value
+
+
+@dataclass(frozen=True)
+class SeeingSettings:
+    """The seeing demonstrator's settings: its thresholds, insets and search ranges (lengths in
+    metres, areas in square metres). The weights of the square fit's score stay with the fit.
+
+    The defaults were tuned on crumpled seeds 5000-5031 and flat seeds 300-323; the shipped
+    recordings were made with them. Invalid values raise `ValueError` on construction.
+    """
+
+    smooth_coverage: float = 0.96
+    """Visible coverage (mask area over the nominal cloth area) at which smoothing stops and folding starts."""
+    max_actions: int = 15
+    """The episode's budget of actions: the demonstrator is done after this many, folded or not."""
+    fold_reserve: int = 2
+    """Actions kept for the two folds: with this many left, smoothing stops whatever the coverage."""
+    cell: float = 0.0025
+    """Side of one cell of the top-down map."""
+    table_edge: float = 0.01
+    """How far inside the table's edge every place (and the target square) stays, so nothing is laid off the table."""
+    pick_inset: float = 0.003
+    """How far inside the outline a pull picks: on the cloth for sure, and within the paper's edge
+    distance, so the fingers take every layer there (a wide grasp)."""
+    overshoot: float = 0.02
+    """How far past the gap's far side a pull carries the cloth edge: it drags back on release."""
+    min_gap: float = 0.0004
+    """Gaps smaller than this area are not worth a move."""
+    centre_range: float = 0.05
+    """How far (in x and in y) the target square's centre may lie from the table's centre: a person
+    lays the cloth out in the middle of the workspace, so pulls bring a drifting cloth back rather than off it."""
+    refit_margin: float = 0.02
+    """A refitted square replaces the remembered one only when it overlaps the mask this much better
+    (intersection over union), so the goal does not wander from move to move."""
+    fit_turns: tuple[float, ...] = (-6.0, -3.0, 0.0, 3.0, 6.0)
+    """Turns (degrees) tried about the outline's dominant direction when fitting the target square:
+    the straight edges give the direction within a few degrees."""
+    fit_shift: float = 0.06
+    """How far the fitted square's centre may be shifted along each of its axes from the cloth's
+    mass centre: a cloth folded in half lies in one half of its square, a quarter of the side off."""
+    fit_shift_step: float = 0.005
+    """Step of the fitted square's shifts (from -`fit_shift` to `fit_shift`)."""
+    edge_tolerance: float = 0.008
+    """How near a side of the fitted square an outline cell must lie to count as running along it."""
+    fold1_pick_inset: float = 0.004
+    """How far inside its corner the first fold picks."""
+    fold1_place_inset: float = 0.015
+    """How far short of the opposite corner the first fold places (the carried cloth drapes as it is laid down)."""
+    fold2_pick_inset: float = 0.015
+    """How far inside its triangle vertex the second fold picks."""
+    fold2_place_inset: float = -0.01
+    """How far short of the target vertex the second fold places (negative: beyond it)."""
+    fold2_lateral: float = -0.02
+    """Sideways offset of the second fold's place (negative: away from the triangle's apex)."""
+
+    def __post_init__(self) -> None:
+        for name in ("smooth_coverage", "cell", "fit_shift_step", "edge_tolerance"):
+            self._check(name, above=0)
+        for name in ("table_edge", "pick_inset", "overshoot", "min_gap", "centre_range", "refit_margin",
+                     "fit_shift", "fold1_pick_inset", "fold2_pick_inset"):
+            self._check(name, minimum=0)
+        for name in ("fold1_place_inset", "fold2_place_inset", "fold2_lateral"):
+            self._check(name)
+        for name in ("max_actions", "fold_reserve"):
+            self._check(name, integer=True, minimum=0)
+        if not isinstance(self.fit_turns, tuple) or not self.fit_turns:
+            raise ValueError(f"SeeingSettings.fit_turns must be a non-empty tuple of degrees, got {self.fit_turns!r}")
+        turns = tuple(number(_plain(turn), f"SeeingSettings.fit_turns[{k}]") for k, turn in enumerate(self.fit_turns))
+        object.__setattr__(self, "fit_turns", turns)
+
+    def _check(self, name: str, **limits) -> None:
+        """Check one field with `handfold.checks.number` and keep the plain Python number it gives
+        (a NumPy integer from a caller's arithmetic is as good as an int)."""
+        object.__setattr__(self, name, number(_plain(getattr(self, name)), f"SeeingSettings.{name}", **limits))
+
+    def replace(self, **changes) -> "SeeingSettings":
+        """These settings with some fields changed (validated again); an unknown name is a `ValueError`."""
+        known = {field.name for field in dataclasses.fields(self)}
+        unknown = sorted(set(changes) - known)
+        if unknown:
+            raise ValueError(f"unknown SeeingSettings field(s) {unknown}; known: {sorted(known)}")
+        return dataclasses.replace(self, **changes)
 
 
 @dataclass(frozen=True)
@@ -86,7 +160,7 @@ class TopDown:
     (rows along +y). Built by sampling the camera images at each cell's table point.
     """
 
-    def __init__(self, camera: Camera, half: float, cell: float = CELL) -> None:
+    def __init__(self, camera: Camera, half: float, cell: float) -> None:
         self.camera = camera
         self.half = half
         self.cell = cell
@@ -118,6 +192,11 @@ class TopDown:
         xy = np.asarray(xy, dtype=np.float64)
         rc = np.stack([(xy[..., 1] + self.half) / self.cell - 0.5, (xy[..., 0] + self.half) / self.cell - 0.5], -1)
         return np.clip(np.rint(rc), 0, self.n - 1).astype(int)
+
+    def clip(self, xy: np.ndarray, edge: float) -> np.ndarray:
+        """Table point(s) moved, where needed, to lie at least `edge` inside the table's edge."""
+        margin = self.half - edge
+        return np.clip(xy, -margin, margin)
 
 
 @dataclass(frozen=True)
@@ -156,81 +235,76 @@ def outline_angle(mask: np.ndarray) -> float:
     return (math.atan2(z.imag, z.real) / 4) % (math.pi / 2)
 
 
-class SeeingDemonstrator:
-    """Smooths and double-folds a square cloth from camera frames alone (see the module docstring).
+def _unit(vector: np.ndarray) -> np.ndarray:
+    """`vector` scaled to length 1 (a zero vector stays near zero rather than dividing by zero)."""
+    return vector / max(np.linalg.norm(vector), 1e-9)
 
-    `decide(view)` plans the next action from one `View`; `advance(action)` counts it as done; `step(world)`
-    does both on a `ClothWorld`, seeing it only through a noise-free render of its camera.
+
+def _mass_centre(pts: np.ndarray, height: np.ndarray) -> np.ndarray:
+    """The height-weighted centroid of the cloth cells at table points `pts` (thicker means more
+    cloth); the plain centroid where no height was read (missing depth reads as the table)."""
+    w = height.astype(np.float64)
+    return (pts * w[:, None]).sum(axis=0) / float(w.sum()) if w.sum() > 1e-6 else pts.mean(axis=0)
+
+
+class SmoothingPlanner:
+    """The target square (fitted to the view, remembered between moves) and the pulls that fill it.
+
+    Takes the settings, the top-down map and the cloth's nominal size; `remember_square` keeps the
+    square up to date on each view, `pulls` plans the moves that fill its uncovered gaps.
     """
 
-    def __init__(self, camera: Camera, table_half: float, cloth_size: tuple[float, float] = (0.22, 0.22),
-                 seed: int = 0, max_actions: int = 15,
-                 smooth_coverage: float = SMOOTH_COVERAGE) -> None:
-        self.camera = camera
-        self.grid = TopDown(camera, table_half)
-        self.width, self.length = float(cloth_size[0]), float(cloth_size[1])
-        self.rng = np.random.default_rng(seed)
-        self.max_actions = max_actions
-        self.smooth_coverage = smooth_coverage
-        self.margin = table_half - 0.01
-        self.actions_taken = 0
-        self.phase = "smooth"
+    def __init__(self, settings: SeeingSettings, grid: TopDown, cloth_size: tuple[float, float]) -> None:
+        self.settings = settings
+        self.grid = grid
+        self.width, self.length = cloth_size
         self.square: Square | None = None
-        self._crease: np.ndarray | None = None  # the first fold's crease ends, seen before it
 
-    @classmethod
-    def for_world(cls, world, seed: int = 0, max_actions: int = 15, **options) -> "SeeingDemonstrator":
-        """A demonstrator for `world`'s camera, table and cloth size; it keeps no reference to the world."""
-        cloth = world.config.cloth
-        return cls(world.camera, world.config.table.half, (cloth.width, cloth.length),
-                   seed=seed, max_actions=max_actions, **options)
-
-    # ------------------------------------------------------------------ seeing
-    def coverage(self, mask: np.ndarray, height: np.ndarray) -> float:
-        """Visible coverage: the cloth's area seen from above over its nominal area. Each cell is
-        shrunk by the perspective that makes a surface `height` nearer the camera look larger."""
-        distance = float(self.camera.config.distance)
-        scale = ((distance - height[mask]) / distance) ** 2
-        return float(scale.sum()) * self.grid.cell ** 2 / (self.width * self.length)
-
-    def _square_mask(self, square: Square) -> np.ndarray:
+    # ------------------------------------------------------------------ the target square
+    def square_mask(self, square: Square) -> np.ndarray:
+        """The grid cells inside `square` (the cloth's size at that pose)."""
         corners = square.corners(self.width, self.length)
         rc = self.grid.cell_of(corners)  # (row, col)
         out = np.zeros((self.grid.n, self.grid.n), np.uint8)
         cv2.fillPoly(out, [rc[:, ::-1].astype(np.int32)], 1)
         return out.astype(bool)
 
-    def _on_table(self, square: Square) -> Square:
-        square = Square(np.clip(square.centre, -CENTRE_RANGE, CENTRE_RANGE), square.angle)
+    def on_table(self, square: Square) -> Square:
+        """`square` with its centre within `centre_range` of the table's centre and shifted so all of
+        it lies `table_edge` inside the table: a person lays the cloth out in the workspace's middle."""
+        reach = self.settings.centre_range
+        square = Square(np.clip(square.centre, -reach, reach), square.angle)
         corners = square.corners(self.width, self.length)
         lo, hi = corners.min(axis=0), corners.max(axis=0)
-        shift = np.clip(0.0, -self.margin - lo, self.margin - hi)
+        margin = self.grid.half - self.settings.table_edge
+        shift = np.clip(0.0, -margin - lo, margin - hi)
         return Square(square.centre + shift, square.angle)
 
-    def _overlap(self, square: Square, mask: np.ndarray) -> float:
-        s = self._square_mask(square)
+    def overlap(self, square: Square, mask: np.ndarray) -> float:
+        """Intersection over union of `square` and the cloth mask."""
+        s = self.square_mask(square)
         return float((s & mask).sum()) / max(float((s | mask).sum()), 1.0)
 
     def fit_square(self, mask: np.ndarray, height: np.ndarray) -> Square:
         """The square the cloth belongs to, as a person lays it out in their mind.
 
-        The pose (turned to the outline's straight edges, within +-6 degrees; centre shifted up to
-        6 cm along each of its axes from the cloth's mass centre) that covers most of the cloth while laying most of the cloth's
-        outline along its own edges: a cloth folded in half lies in one half of its square, its
-        three straight sides on the square's sides, not in the middle of it.
+        The pose (turned to the outline's straight edges, by one of `fit_turns`; centre shifted up
+        to `fit_shift` along each of its axes from the cloth's mass centre) that covers most of the
+        cloth while laying most of the cloth's outline along its own edges: a cloth folded in half
+        lies in one half of its square, its three straight sides on the square's sides, not in the
+        middle of it.
         """
-        cells = np.argwhere(mask)
-        pts = self.grid.point(cells)
-        w = height[mask].astype(np.float64)
-        # the mass centre; the mask's centroid where no height was read (missing depth reads as the table)
-        centre = (pts * w[:, None]).sum(axis=0) / float(w.sum()) if w.sum() > 1e-6 else pts.mean(axis=0)
+        settings = self.settings
+        pts = self.grid.point(np.argwhere(mask))
+        centre = _mass_centre(pts, height[mask])
         edge = self.grid.point(np.argwhere(outline(mask)))
         body = pts[:: max(1, len(pts) // 2000)]
         angle = outline_angle(mask)
         half = np.array([self.width / 2, self.length / 2])
-        offsets = np.arange(-0.06, 0.0601, 0.005)
+        step = settings.fit_shift_step
+        offsets = np.arange(-settings.fit_shift, settings.fit_shift + step / 2, step)
         best = None
-        for da in np.deg2rad([-6, -3, 0, 3, 6]):
+        for da in np.deg2rad(np.array(settings.fit_turns)):
             a = angle + da
             c, s = math.cos(a), math.sin(a)
             rot = np.array([[c, -s], [s, c]])  # row vectors: world @ rot -> the square's axes
@@ -240,15 +314,217 @@ class SeeingDemonstrator:
             for ox in offsets:
                 for oy in offsets:
                     lc = local_centre + np.array([ox, oy])
-                    ub = np.abs(local_body - lc)
-                    covered = float(np.mean((ub[:, 0] <= half[0]) & (ub[:, 1] <= half[1])))
-                    ul = np.abs(local_line - lc)
-                    gap = np.minimum(np.abs(ul[:, 0] - half[0]), np.abs(ul[:, 1] - half[1]))
-                    along = float(np.mean(gap <= 0.008))
-                    score = covered + 0.5 * along - 0.5 * math.hypot(ox, oy) - 0.2 * abs(da)
+                    score = self._fit_score(local_body - lc, local_line - lc, half, ox, oy, da)
                     if best is None or score > best[0]:
                         best = (score, Square(lc @ rot.T, a))
-        return self._on_table(best[1])
+        return self.on_table(best[1])
+
+    def _fit_score(self, body: np.ndarray, line: np.ndarray, half: np.ndarray, ox: float, oy: float,
+                   da: float) -> float:
+        """How well a pose fits, from the cloth's cells (`body`) and outline cells (`line`) in the
+        pose's frame: the share of the cloth covered plus half the share of the outline within
+        `edge_tolerance` of a side, less small penalties for the shift (`ox`, `oy`) and the turn (`da`)."""
+        ub = np.abs(body)
+        covered = float(np.mean((ub[:, 0] <= half[0]) & (ub[:, 1] <= half[1])))
+        ul = np.abs(line)
+        gap = np.minimum(np.abs(ul[:, 0] - half[0]), np.abs(ul[:, 1] - half[1]))
+        along = float(np.mean(gap <= self.settings.edge_tolerance))
+        return covered + 0.5 * along - 0.5 * math.hypot(ox, oy) - 0.2 * abs(da)
+
+    def remember_square(self, mask: np.ndarray, height: np.ndarray) -> Square:
+        """Keep the remembered target square unless a refit overlaps the cloth clearly better
+        (by `refit_margin`); the first view's fit is remembered as it is. Returns the square kept."""
+        fit = self.fit_square(mask, height)
+        margin = self.settings.refit_margin
+        if self.square is None or self.overlap(fit, mask) > self.overlap(self.square, mask) + margin:
+            self.square = fit
+        return self.square
+
+    # ------------------------------------------------------------------ the pulls
+    def pulls(self, mask: np.ndarray) -> list[Move]:
+        """Pulls that fill the remembered square's uncovered gaps, the largest gap first.
+
+        For each gap of at least `min_gap`: its deepest point (farthest from the cloth), the outline
+        point nearest it, and a pull of that edge to the deepest point and `overshoot` beyond, picked
+        `pick_inset` inside the outline.
+        """
+        grid = self.grid
+        gap = (self.square_mask(self.square) & ~mask).astype(np.uint8)
+        gap = cv2.morphologyEx(gap, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(gap, connectivity=8)
+        away = cv2.distanceTransform((~mask).astype(np.uint8), cv2.DIST_L2, 5)
+        outline_rc = np.argwhere(outline(mask))
+        if outline_rc.size == 0:
+            return []
+        moves = []
+        for k in range(1, n):
+            area = stats[k, cv2.CC_STAT_AREA] * grid.cell ** 2
+            if area < self.settings.min_gap:
+                continue
+            far = np.where(labels == k, away, -1.0)
+            g_rc = np.array(np.unravel_index(int(np.argmax(far)), far.shape))
+            e_rc = outline_rc[int(np.argmin(((outline_rc - g_rc) ** 2).sum(axis=1)))]
+            move = self._pull(mask, grid.point(g_rc), grid.point(e_rc))
+            if move is not None:
+                moves.append((area, *move))
+        moves.sort(key=lambda m: -m[0])
+        return [(p, q) for _, p, q in moves]
+
+    def _pull(self, mask: np.ndarray, g: np.ndarray, e: np.ndarray) -> Move | None:
+        """The pull of the outline point `e` across a gap to its deepest point `g` and `overshoot`
+        beyond, picked `pick_inset` inside the outline (at `e` itself where that is off the mask);
+        None when the two coincide."""
+        settings = self.settings
+        depth = float(np.linalg.norm(g - e))
+        if depth < 1e-6:
+            return None
+        normal = (g - e) / depth
+        pick = e - settings.pick_inset * normal
+        rc = self.grid.cell_of(pick)
+        if not mask[rc[0], rc[1]]:
+            pick = e
+        return pick, self.grid.clip(e + (depth + settings.overshoot) * normal, settings.table_edge)
+
+
+class FoldingPlanner:
+    """The two folds: a corner onto the opposite one, then the triangle's crease ends onto each other.
+
+    Takes the settings, the top-down map, the cloth's nominal size and the random generator that
+    draws which corner and which end go first; remembers the first fold's crease for the second.
+    """
+
+    def __init__(self, settings: SeeingSettings, grid: TopDown, cloth_size: tuple[float, float],
+                 rng: np.random.Generator) -> None:
+        self.settings = settings
+        self.grid = grid
+        self.width, self.length = cloth_size
+        self.rng = rng
+        self.crease: np.ndarray | None = None  # the first fold's crease ends, seen before it
+
+    def corners(self, mask: np.ndarray, square: Square) -> np.ndarray:
+        """The cloth's four corners as seen: for each corner of the target square, the cloth point
+        reaching farthest out along that corner's diagonal (the square may sit a few degrees off)."""
+        ideal = square.corners(self.width, self.length)
+        pts = self.grid.point(np.argwhere(mask))
+        centre = pts.mean(axis=0)
+        out = []
+        for corner in ideal:
+            diagonal = (corner - square.centre) / np.linalg.norm(corner - square.centre)
+            out.append(pts[int(np.argmax((pts - centre) @ diagonal))])
+        return np.array(out)
+
+    def first_fold(self, mask: np.ndarray, square: Square) -> Move:
+        """A corner drawn at random laid onto the opposite one; the other two corners are the crease,
+        remembered for the second fold."""
+        settings = self.settings
+        corners = self.corners(mask, square)
+        start = int(self.rng.integers(4))
+        self.crease = np.array([corners[(start + 1) % 4], corners[(start + 3) % 4]])
+        pick = corners[start]
+        target = corners[(start + 2) % 4]
+        inward = _unit(target - pick)
+        pick = pick + inward * settings.fold1_pick_inset
+        place = self.grid.clip(target - inward * settings.fold1_place_inset, settings.table_edge)
+        return pick, place
+
+    def second_fold(self, mask: np.ndarray) -> Move:
+        """One end of the folded triangle's crease (drawn at random) laid onto the other, the place
+        offset sideways by `fold2_lateral` from the apex."""
+        settings = self.settings
+        pts = self._triangle(mask)
+        apex = self._apex(pts)
+        ends = [pts[(apex + 1) % 3], pts[(apex + 2) % 3]]
+        cells = self.grid.point(np.argwhere(mask))
+        ends = [cells[int(np.argmin(((cells - e) ** 2).sum(axis=1)))] for e in ends]
+        if self.rng.random() < 0.5:
+            ends = ends[::-1]
+        pick, target = ends
+        inward = _unit(target - pick)
+        side = np.array([-inward[1], inward[0]])
+        if side @ (pts[apex] - (pick + target) / 2) < 0:
+            side = -side
+        pick = pick + inward * settings.fold2_pick_inset
+        place = self.grid.clip(target - inward * settings.fold2_place_inset + side * settings.fold2_lateral,
+                               settings.table_edge)
+        return pick, place
+
+    def _triangle(self, mask: np.ndarray) -> np.ndarray:
+        """The vertices (table points) of the smallest triangle enclosing the mask's largest outline."""
+        contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        contour = max(contours, key=cv2.contourArea)
+        _, tri = cv2.minEnclosingTriangle(contour.astype(np.float32))
+        tri = tri.reshape(3, 2)[:, ::-1]  # (row, col)
+        return self.grid.point(tri)
+
+    def _apex(self, pts: np.ndarray) -> int:
+        """Which vertex of the triangle `pts` is its apex, the one away from the crease: the vertex
+        not nearest either end of the remembered first crease (those ends stayed where they were),
+        else the widest angle (a folded square's right angle)."""
+        angles = []
+        for k in range(3):
+            a, b = pts[(k + 1) % 3] - pts[k], pts[(k + 2) % 3] - pts[k]
+            angles.append(abs(math.acos(np.clip(a @ b / (np.linalg.norm(a) * np.linalg.norm(b) + 1e-12), -1, 1))))
+        apex = int(np.argmax(angles))
+        if self.crease is not None:
+            near = [int(np.argmin(np.linalg.norm(pts - end, axis=1))) for end in self.crease]
+            if near[0] != near[1]:
+                apex = 3 - near[0] - near[1]
+        return apex
+
+
+class SeeingDemonstrator:
+    """Smooths and double-folds a square cloth from camera frames alone (see the module docstring).
+
+    `decide(view)` plans the next action from one `View`; `advance(action)` counts it as done; `step(world)`
+    does both on a `ClothWorld`, seeing it only through a noise-free render of its camera. The
+    phases (smooth, fold1, fold2, done) are kept here; the moves come from a `SmoothingPlanner` and
+    a `FoldingPlanner`, the grasp width from the paper's rule on the observation.
+    """
+
+    def __init__(self, camera: Camera, table_half: float, cloth_size: tuple[float, float] = (0.22, 0.22),
+                 seed: int = 0, *, settings: SeeingSettings | None = None, **changes) -> None:
+        self.settings = (settings or SeeingSettings()).replace(**changes)
+        self.camera = camera
+        self.grid = TopDown(camera, table_half, self.settings.cell)
+        self.width, self.length = float(cloth_size[0]), float(cloth_size[1])
+        size = (self.width, self.length)
+        self.smoothing = SmoothingPlanner(self.settings, self.grid, size)
+        self.folding = FoldingPlanner(self.settings, self.grid, size, np.random.default_rng(seed))
+        self.actions_taken = 0
+        self.phase = "smooth"
+
+    @classmethod
+    def for_world(cls, world, seed: int = 0, *, settings: SeeingSettings | None = None,
+                  **changes) -> "SeeingDemonstrator":
+        """A demonstrator for `world`'s camera, table and cloth size; it keeps no reference to the world.
+
+        `changes` (e.g. ``max_actions=12``) replace fields of `settings` (by default `SeeingSettings()`).
+        """
+        cloth = world.config.cloth
+        return cls(world.camera, world.config.table.half, (cloth.width, cloth.length),
+                   seed=seed, settings=settings, **changes)
+
+    @property
+    def max_actions(self) -> int:
+        """The episode's budget of actions (`SeeingSettings.max_actions`)."""
+        return self.settings.max_actions
+
+    @property
+    def square(self) -> Square | None:
+        """The remembered target square (None before the first view)."""
+        return self.smoothing.square
+
+    # ------------------------------------------------------------------ seeing
+    def coverage(self, mask: np.ndarray, height: np.ndarray) -> float:
+        """Visible coverage: the cloth's area seen from above over its nominal area. Each cell is
+        shrunk by the perspective that makes a surface `height` nearer the camera look larger."""
+        distance = float(self.camera.config.distance)
+        scale = ((distance - height[mask]) / distance) ** 2
+        return float(scale.sum()) * self.grid.cell ** 2 / (self.width * self.length)
+
+    def fit_square(self, mask: np.ndarray, height: np.ndarray) -> Square:
+        """The target square fitted to this mask and height (`SmoothingPlanner.fit_square`), not remembered."""
+        return self.smoothing.fit_square(mask, height)
 
     # ------------------------------------------------------------------ acting
     def done(self) -> bool:
@@ -273,7 +549,11 @@ class SeeingDemonstrator:
         return action
 
     def decide(self, view: View) -> Action | None:
-        """The next action for the cloth in `view` (None when finished)."""
+        """The next action for the cloth in `view` (None when finished).
+
+        Smoothing gives way to folding once the visible coverage reaches `smooth_coverage`, when
+        only `fold_reserve` actions are left, or when the square has no gap worth a pull.
+        """
         if self.done():
             return None
         mask, height = self.grid.read(view)
@@ -281,140 +561,38 @@ class SeeingDemonstrator:
             from ..dataset.observation import ObservationError
 
             raise ObservationError("the view shows no cloth (empty IR mask): nothing to smooth or fold")
-        cover = self.coverage(mask, height)
-        left = self.max_actions - self.actions_taken
-        if self.phase == "smooth" and (cover >= self.smooth_coverage or left <= 2):
-            self.phase = "fold1"
+        self._enter_phase(mask, height)
         if self.phase in ("smooth", "fold1"):
-            self._remember_square(mask, height)
+            self.smoothing.remember_square(mask, height)
         if self.phase == "smooth":
-            return self._smoothing_action(view, mask, height)
-        return self._fold_action(view, mask)
+            pulls = self.smoothing.pulls(mask)
+            if pulls:
+                return self._action(view, *pulls[0], "smooth")
+            self.phase = "fold1"
+        if self.phase == "fold1":
+            return self._action(view, *self.folding.first_fold(mask, self.smoothing.square), "fold1")
+        return self._action(view, *self.folding.second_fold(mask), "fold2")
+
+    def _enter_phase(self, mask: np.ndarray, height: np.ndarray) -> None:
+        """Stop smoothing when the cloth covers enough of its area or the folds need the actions left."""
+        left = self.max_actions - self.actions_taken
+        if self.phase == "smooth" and (self.coverage(mask, height) >= self.settings.smooth_coverage
+                                       or left <= self.settings.fold_reserve):
+            self.phase = "fold1"
+
+    def _action(self, view: View, pick: np.ndarray, place: np.ndarray, phase: str) -> Action:
+        """The planned move as an `Action`, with the grasp width the robot would use for it."""
+        return Action(pick, place, self.grasp_width(view, pick, place), phase)
 
     def grasp_width(self, view: View, pick: np.ndarray, place: np.ndarray) -> float:
         """The paper's grasp width for this pick and place, decided as the robot decides it: on the
         64x64 observation's mask, with the pick at the nearest mask pixel (a learned policy only
         picks mask pixels, and the dataset snaps a tracked pick onto the mask too)."""
         from ..dataset.labels import snap_to_mask
-        from ..dataset.observation import ObservationGeometry, observe
+        from ..dataset.observation import observe
 
         geometry = ObservationGeometry.of(self.camera)
         obs = observe(view.depth, view.ir, geometry)
         pick_px, _ = snap_to_mask(geometry.to_observation(self.camera.table_to_pixel(pick)), obs.mask, erosion=0)
         place_px = np.clip(np.rint(geometry.to_observation(self.camera.table_to_pixel(place))), 0, geometry.size - 1)
-        pixel = geometry.crop[2] / geometry.size * self.camera.config.distance / self.camera.config.fx
-        return float(paper_grasp_width(obs.mask, (int(pick_px[1]), int(pick_px[0])),
-                                       (int(place_px[1]), int(place_px[0])), pixel))
-
-    def _clip(self, xy: np.ndarray) -> np.ndarray:
-        return np.clip(xy, -self.margin, self.margin)
-
-    def _smoothing_action(self, view: View, mask: np.ndarray, height: np.ndarray) -> Action:
-        moves = self._gap_pulls(mask)
-        if not moves:
-            self.phase = "fold1"
-            return self._fold_action(view, mask)
-        pick, place = moves[0]
-        return Action(pick, place, self.grasp_width(view, pick, place), "smooth")
-
-    def _remember_square(self, mask: np.ndarray, height: np.ndarray) -> None:
-        """Keep the remembered target square unless a refit overlaps the cloth clearly better."""
-        fit = self.fit_square(mask, height)
-        if self.square is None or self._overlap(fit, mask) > self._overlap(self.square, mask) + REFIT_MARGIN:
-            self.square = fit
-
-    def _gap_pulls(self, mask: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
-        """Pulls that fill the target square's uncovered gaps, the largest gap first.
-
-        For each gap: its deepest point (farthest from the cloth), the outline point nearest it, and
-        a pull of that edge to the deepest point and `OVERSHOOT` beyond, picked `PICK_INSET` inside
-        the outline.
-        """
-        grid = self.grid
-        gap = (self._square_mask(self.square) & ~mask).astype(np.uint8)
-        gap = cv2.morphologyEx(gap, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
-        n, labels, stats, _ = cv2.connectedComponentsWithStats(gap, connectivity=8)
-        away = cv2.distanceTransform((~mask).astype(np.uint8), cv2.DIST_L2, 5)
-        outline_rc = np.argwhere(outline(mask))
-        if outline_rc.size == 0:
-            return []
-        moves = []
-        for k in range(1, n):
-            area = stats[k, cv2.CC_STAT_AREA] * grid.cell ** 2
-            if area < MIN_GAP:
-                continue
-            far = np.where(labels == k, away, -1.0)
-            g_rc = np.array(np.unravel_index(int(np.argmax(far)), far.shape))
-            e_rc = outline_rc[int(np.argmin(((outline_rc - g_rc) ** 2).sum(axis=1)))]
-            g, e = grid.point(g_rc), grid.point(e_rc)
-            depth = float(np.linalg.norm(g - e))
-            if depth < 1e-6:
-                continue
-            normal = (g - e) / depth
-            pick = e - PICK_INSET * normal
-            rc = grid.cell_of(pick)
-            if not mask[rc[0], rc[1]]:
-                pick = e
-            moves.append((area, pick, self._clip(e + (depth + OVERSHOOT) * normal)))
-        moves.sort(key=lambda m: -m[0])
-        return [(p, q) for _, p, q in moves]
-
-    # ------------------------------------------------------------------ folding
-    def _fold_action(self, view: View, mask: np.ndarray) -> Action:
-        if self.phase == "fold1":
-            return self._first_fold(view, mask)
-        return self._second_fold(view, mask)
-
-    def _cloth_corners(self, mask: np.ndarray) -> np.ndarray:
-        """The cloth's four corners as seen: for each corner of the target square, the cloth point
-        reaching farthest out along that corner's diagonal (the square may sit a few degrees off)."""
-        ideal = self.square.corners(self.width, self.length)
-        pts = self.grid.point(np.argwhere(mask))
-        centre = pts.mean(axis=0)
-        out = []
-        for corner in ideal:
-            diagonal = (corner - self.square.centre) / np.linalg.norm(corner - self.square.centre)
-            out.append(pts[int(np.argmax((pts - centre) @ diagonal))])
-        return np.array(out)
-
-    def _first_fold(self, view: View, mask: np.ndarray) -> Action:
-        corners = self._cloth_corners(mask)
-        start = int(self.rng.integers(4))
-        self._crease = np.array([corners[(start + 1) % 4], corners[(start + 3) % 4]])
-        pick = corners[start]
-        target = corners[(start + 2) % 4]
-        inward = (target - pick) / max(np.linalg.norm(target - pick), 1e-9)
-        pick = pick + inward * FOLD1_PICK_INSET
-        place = self._clip(target - inward * FOLD1_PLACE_INSET)
-        return Action(pick, place, self.grasp_width(view, pick, place), "fold1")
-
-    def _second_fold(self, view: View, mask: np.ndarray) -> Action:
-        contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-        contour = max(contours, key=cv2.contourArea)
-        _, tri = cv2.minEnclosingTriangle(contour.astype(np.float32))
-        tri = tri.reshape(3, 2)[:, ::-1]  # (row, col)
-        pts = self.grid.point(tri)
-        # the apex is the right angle; the other two are the ends of the crease
-        angles = []
-        for k in range(3):
-            a, b = pts[(k + 1) % 3] - pts[k], pts[(k + 2) % 3] - pts[k]
-            angles.append(abs(math.acos(np.clip(a @ b / (np.linalg.norm(a) * np.linalg.norm(b) + 1e-12), -1, 1))))
-        apex = int(np.argmax(angles))
-        if self._crease is not None:
-            # the ends of the first fold's crease stayed where they were: the vertices nearest them
-            near = [int(np.argmin(np.linalg.norm(pts - end, axis=1))) for end in self._crease]
-            if near[0] != near[1]:
-                apex = 3 - near[0] - near[1]
-        ends = [pts[(apex + 1) % 3], pts[(apex + 2) % 3]]
-        cells = self.grid.point(np.argwhere(mask))
-        ends = [cells[int(np.argmin(((cells - e) ** 2).sum(axis=1)))] for e in ends]
-        if self.rng.random() < 0.5:
-            ends = ends[::-1]
-        pick, target = ends
-        inward = (target - pick) / max(np.linalg.norm(target - pick), 1e-9)
-        side = np.array([-inward[1], inward[0]])
-        if side @ (pts[apex] - (pick + target) / 2) < 0:
-            side = -side
-        pick = pick + inward * FOLD2_PICK_INSET
-        place = self._clip(target - inward * FOLD2_PLACE_INSET + side * FOLD2_LATERAL)
-        return Action(pick, place, self.grasp_width(view, pick, place), "fold2")
+        return geometry.grasp_width(obs.mask, pick_px, place_px)
