@@ -47,28 +47,21 @@ class TrackingWarning(UserWarning):
 
 @dataclass(frozen=True)
 class TrackerConfig:
-    """Tracker parameters; the defaults are the measured ones.
+    """Tracker parameters; the defaults are the measured ones (docs/design.md, section 2).
 
     `mode` "normalized" thresholds the tip distance divided by hand size; "pixels" thresholds the raw
     tip distance in pixels of a 640-wide image, like the paper's code (30 px), for comparison.
 
-    Thresholds: on five recordings with unseen seeds and hands (two left), a grasp below 0.65 and a
-    release above 0.80 (2 frames each) found 51/51 true actions with one spurious one; 0.45 / 0.72
-    (the first thresholds, docs/design.md section 2) missed a third of the grasps, since MediaPipe
-    reads some pinches as 0.45-0.6. `still_difference` is the largest block-mean grey-level change between frames
-    (an H.264 still scene reads < 0.1, a moving arm at the border > 10). The pick and place offsets
-    (see `pinch_point`) were fitted by `benchmarks/tracking.py --fit-offset` on the 10 shipped
-    training recordings (83 actions) and measured on the 5 validation and 5 fresh recordings.
+    A grasp starts when the normalised distance stays below `grasp_threshold` and ends when it stays
+    above `release_threshold`, for `debounce` frames each: a hysteresis, because MediaPipe's reading
+    of a held pinch wavers. `still_difference` is the largest block-mean grey-level change between
+    frames that still counts as a still scene. The pick and place offsets (see `pinch_point`) are
+    fitted by `benchmarks/tracking.py --fit-offset` on the shipped training recordings.
 
     `mirror`: MediaPipe also reads every frame mirrored left-right (a second tracker, in its own
     tracking mode, run beside the first on another core) and the two readings of the followed hand
-    are averaged. Its hand model reads a right hand in the mirror as a left one, so the two readings
-    err differently: on the 20 benchmark recordings a pinch the plain reading took as open for six
-    frames, and another one the mirrored reading alone misread, were both read right by the average
-    (event recall 0.994 -> 1.0, pick error p90 1.16 -> 0.93 cm), at 73 against 91 frames/s end to
-    end on 2 cores (`benchmarks/tracking.py`). A frame where only one reading finds a hand takes that
-    reading alone. Mirroring only near a pinch was no faster and placed picks worse (a tracker that
-    restarts as the pinch closes); a mirrored tracker looking for one hand, not two, was no faster.
+    are averaged: its hand model reads a right hand in the mirror as a left one, so the two readings
+    err differently. A frame where only one reading finds a hand takes that reading alone.
     """
 
     input_width: int = 320

@@ -67,10 +67,9 @@ class DatasetConfig:
     0.625 cm each) from the eroded cloth mask is dropped, not snapped: tracking went wrong there.
     `min_confidence`: tracked steps below this tracking confidence are dropped.
     `min_move_px`: an action that moves the cloth less than this (pick to place, 64x64 pixels; 3 px
-    = 1.9 cm) is dropped: the demonstrator's small touch-ups (a quarter of its actions move < 1.4 cm)
-    teach the network that the place lies at the pick, and since the policy ranks picks by how
-    sharply their place map peaks, a network trained with them only nudged the cloth by 1-2 px in
-    closed loop (measured on the shipped episodes; 0 keeps every action).
+    = 1.9 cm) is dropped: small touch-ups teach the network that the place lies at the pick, and
+    since the policy ranks picks by how sharply their place map peaks, a network trained with them
+    only nudges the cloth (docs/design.md, section 9; 0 keeps every action).
     """
 
     validation: int = 5

@@ -115,9 +115,9 @@ def plot_gallery(results: Mapping[str, Mapping[str, Evaluation]]):
 
 def first_fold_iou(world: ClothWorld, pick_xy, place_xy, grasp_width: float) -> float:
     """IoU, after the best alignment, of the cloth after this action with the ideal *first* fold (the
-    big triangle: corner onto the opposite corner), simulated on a copy of the world's cloth.
-    Measured on three smooth starts: a corner laid on the opposite corner 0.93-0.98, on a
-    neighbouring corner (a rectangle) 0.72-0.74, half-way 0.63, a flat cloth left as it is 0.51."""
+    big triangle: corner onto the opposite corner), simulated on a copy of the world's cloth: how
+    good a first fold is, whatever the second does (what it reads for lesser folds: docs/design.md,
+    section 9)."""
     cloth = world.config.cloth
     w, l = cloth.width / 2, cloth.length / 2
     square = np.array([[-w, -l], [w, -l], [w, l], [-w, l]])

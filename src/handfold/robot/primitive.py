@@ -39,9 +39,8 @@ class PrimitiveConfig:
     """Heights (metres above the table), speeds (m/s, peak tool speed) and widths of the primitive.
 
     The carry height clears the highest cloth under the straight line (`clearance`, from the depth
-    camera) by `lift_clearance`, and is at least `min_carry_height`: measured in the cloth world, a
-    corner-to-corner fold carried 3-5 cm above the table lands as well as the world's own arc (IoU
-    0.69-0.76 after two folds against 0.72), while 12 cm dragged the cloth (0.58). The pose "above
+    camera) by `lift_clearance`, and is at least `min_carry_height`: a low carry lands a fold as well
+    as the world's own arc, a high one drags the cloth (docs/design.md, section 9). The pose "above
     the pick" is at the carry height too, so the slow guarded descent starts just above the cloth.
     """
 

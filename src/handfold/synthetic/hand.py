@@ -201,8 +201,8 @@ _PINCH_JOINTS = ("index_mcp_flex", "index_pip", "index_dip", "thumb_cmc_flex", "
                  "thumb_mcp", "thumb_ip")
 _PINCH_PRIOR = {"index_mcp_flex": 0.55, "index_pip": 0.75, "index_dip": 0.35, "index_mcp_abd": 0.0,
                 "thumb_cmc_flex": 0.45, "thumb_cmc_swing": 0.55, "thumb_mcp": 0.25, "thumb_ip": 0.25}
-#: Measured: with a lighter tuck than a fist (and the hand pitched <= 15 deg), MediaPipe finds the
-#: pinched hand in single images 35/36 times at 320x240; a fist-like tuck dropped that to 9/18.
+#: How the fingers other than index and thumb tuck in a pinch: lighter than a fist, which MediaPipe
+#: finds far less often (docs/design.md, section 2).
 _TUCK = {"middle": (0.45, 0.02, 0.63, 0.33), "ring": (0.51, -0.06, 0.69, 0.36), "little": (0.57, -0.14, 0.72, 0.36)}
 
 

@@ -25,9 +25,8 @@ SUCCESS_IOU = 0.80
 #: Coverage above which the cloth cannot be folded twice (an ideal double fold covers 0.25).
 SUCCESS_MAX_COVERAGE = 0.35
 #: How close (as a fraction of the cloth's shorter side) each pair of opposite corners must lie for
-#: the cloth to count as folded twice: 0.3 x 22 cm = 6.6 cm. Measured: the demonstrator's double
-#: folds leave the first pair 1-5.5 cm apart (the second fold drags it), the second 1-5 cm; a
-#: crumpled heap with a triangle's outline had its pairs 8 and 12 cm apart.
+#: the cloth to count as folded twice: 0.3 x 22 cm = 6.6 cm, between what real double folds leave
+#: and what a heap with a triangle's outline shows (docs/design.md, section 9).
 CORNER_TOLERANCE = 0.3
 
 
@@ -190,10 +189,9 @@ def is_success(best_iou_over_episode: float, coverage_at_best: float, folded_at_
     - coverage <= 0.35 at that step: the silhouette must be small enough to be four layers thick
       (an ideal double fold covers 0.25).
     - the cloth is folded at that step (`corners_met`: each pair of opposite corners together). A
-      compact crumpled heap can match the triangle's outline (measured: a crumpled cloth pressed
-      into a triangle-like heap reached IoU 0.83 at coverage 0.30 with its opposite corners 8 and
-      12 cm apart), and a person would not call that folded. The corner tolerance (6.6 cm for the
-      22 cm cloth) admits the drag a real second fold gives the first pair.
+      compact crumpled heap can match the triangle's outline (docs/design.md, section 9), and a
+      person would not call that folded. The corner tolerance (6.6 cm for the 22 cm cloth) admits
+      the drag a real second fold gives the first pair.
     """
     return (best_iou_over_episode >= SUCCESS_IOU and coverage_at_best <= SUCCESS_MAX_COVERAGE
             and bool(folded_at_best))
