@@ -201,7 +201,8 @@ class ObservationGeometry:
     def pixel_size(self) -> float:
         """Metres on the table per observation pixel (at the table's plane)."""
         if self.fx is None:
-            raise ValueError("this ObservationGeometry has no focal length (fx): make it with ObservationGeometry.of(camera)")
+            raise ValueError("this ObservationGeometry has no focal length (fx): "
+                             "make it with ObservationGeometry.of(camera)")
         return self.crop[2] / self.size * self.distance / self.fx
 
     def to_observation(self, uv) -> np.ndarray:

@@ -420,7 +420,8 @@ class PickToPlacePolicy:
             scorer, mask = self._scorer(observation, mask)
             xy = np.rint(np.asarray(pick, dtype=np.float64)).astype(np.int64).reshape(-1)
             if xy.shape != (2,) or not (0 <= xy[0] < self.size and 0 <= xy[1] < self.size):
-                raise ValueError(f"pick must be one (x, y) pixel inside the {self.size}x{self.size} observation, got {pick}")
+                raise ValueError(f"pick must be one (x, y) pixel inside the {self.size}x{self.size} observation, "
+                                 f"got {pick}")
             if not mask[xy[1], xy[0]]:
                 raise ValueError(f"pick {tuple(int(v) for v in xy)} is off the cloth mask")
             best, k, chosen = scorer.score(xy[None])
