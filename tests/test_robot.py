@@ -14,7 +14,7 @@ from handfold.robot import (DESCEND, GRIPPER, MOVE, Calibration, CalibrationErro
                             Robot, SimulatedArm, SimulatedCamera, TablePose, UnsafePlanError, Workspace,
                             calibration_error_mm, calibration_targets, check_plan, choose_grasp_width,
                             default_workspace, dry_run,
-                            exact_pixel_to_robot, execute_plan, fit_calibration, grasp_yaw, path_clearance,
+                            exact_pixel_to_robot, execute_plan, fit_calibration, folded_in_half, grasp_yaw, path_clearance,
                             plan_pick_and_place, run_policy, simulate_clicks)
 from handfold.world import NARROW_GRASP, WIDE_GRASP, ClothWorld, TableConfig, cloth_mask
 from handfold.world.camera import Camera
@@ -244,17 +244,11 @@ def test_execute_plan_makes_one_call_per_waypoint_in_order():
 
 
 # ------------------------------------------------------------ the simulated arm
-def _folded_world():
-    """A flat cloth with its -x half folded over onto its +x half: (world, top layer, bottom layer)."""
-    world = ClothWorld(seed=0)
-    world.pick_and_place(np.array([-0.11, 0.0]), np.array([0.11, 0.0]), WIDE_GRASP)
-    rest_x = world.topology.rest_xy[:, 0]
-    return world, rest_x < -0.005, rest_x > 0.005
-
-
 @pytest.fixture(scope="module")
 def folded():
-    return _folded_world()
+    """A flat cloth with its -x half folded over onto its +x half: (world, top layer, bottom layer)."""
+    world, layers = folded_in_half(0)
+    return world, layers["top"], layers["bottom"]
 
 
 @pytest.mark.parametrize("width", [NARROW_GRASP, WIDE_GRASP])
