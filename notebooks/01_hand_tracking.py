@@ -36,6 +36,7 @@ recording = "../data/recordings/episode_000"   # any recording folder (or a plai
 max_frames = None          # track only the first N frames (None: all)
 grasp_threshold = None     # None: the measured defaults of handfold.tracking.TrackerConfig
 release_threshold = None
+realsense_depth_scale = 0.001   # section 6: the SDK file's depth units, metres (a D400's 1 mm; a D405's 0.0001)
 output_dir = "../outputs"
 
 # %%
@@ -180,6 +181,127 @@ if rec.has_ground_truth():
 # %%
 scrubber = FrameScrubber(frames, track, episode, config, fps=rec.fps)
 scrubber
+
+# %% [markdown]
+# ## 6. Your own camera: a RealSense recording
+#
+# A RealSense camera records a take (the RealSense Viewer's record button, or
+# `rs.config.enable_record_to_file` in a script) into one SDK file, a rosbag2 `.db3` (older SDKs wrote
+# `.bag`): every frame of every stream as the camera delivered it, colour (rgb8), depth (z16, in the
+# camera's units: 1 mm on a D400) and infrared (y8), each stream with its own timestamps and rate, and
+# the intrinsics and extrinsics of its imagers. `handfold import-realsense` turns it into a recording
+# folder like the shipped ones: the colour frames (`rgb.mp4`); for each, the depth frame nearest in
+# time, aligned to the colour camera and converted to 0.25 mm units (`depth.npz`); the infrared moved
+# onto the colour pixels (`ir.mp4`); the colour intrinsics (`camera.json`, the camera's height taken
+# as the first frame's median depth); the frames' timestamps; and `recording.json` saying where it
+# all came from. Tracking then reads it as it read ours:
+#
+# ```bash
+# pip install 'handfold[realsense]'      # pyrealsense2 2.59.1: Linux and Windows wheels, none for macOS
+# sudo apt-get install libusb-1.0-0      # Linux only: the wheel needs the system's libusb-1.0
+# handfold import-realsense take.db3 --out data/my_recordings/take_000
+# handfold track data/my_recordings/take_000
+# ```
+#
+# No camera here, so we make the file one would have recorded of our scene: `export_recording` feeds
+# the shipped recording, frame by frame, to a software RealSense device that the SDK records (depth
+# at its own rate, every third frame). We import that file, track it as in section 1, and pair each
+# action with the original one whose grasp it overlaps (the rule of section 4). The colour went
+# through H.264 a second time and the depth through 1 mm units and back (at most 0.5 mm off), so the
+# same actions should come out, picked and placed within a pixel or two (one pixel of the 64x64
+# observations is 2.7 camera pixels). The exported streams share one viewpoint; a real D400's depth
+# imager sits a few centimetres beside its colour camera, which the import undoes with `rs.align`.
+
+# %%
+import time
+
+from handfold.realsense import RealSenseUnavailable, load_sdk
+
+try:
+    load_sdk()
+    sdk_missing = None
+except RealSenseUnavailable as err:
+    sdk_missing = str(err)
+if sdk_missing:
+    print("section 6 skipped:", sdk_missing)
+    report["realsense"] = {"available": False, "reason": sdk_missing}
+else:
+    from handfold.realsense import export_recording, import_realsense
+
+    Path(output_dir).mkdir(parents=True, exist_ok=True)
+    started = time.perf_counter()
+    sdk_file = export_recording(recording, Path(output_dir) / "01_take.db3", depth_scale=realsense_depth_scale,
+                                max_frames=len(frames), overwrite=True)
+    exported = time.perf_counter()
+    source = import_realsense(sdk_file, Path(output_dir) / "01_take", overwrite=True, progress=False)
+    imported = open_recording(source["out"])
+    imported_at = time.perf_counter()
+    print(f"{sdk_file.name}: {sdk_file.stat().st_size / 1e6:.1f} MB, frames {source['frames_in_file']}, "
+          f"depth units {source['depth_units_m'] * 1000:.2f} mm; imported to {source['out']} "
+          f"(camera {imported.camera.distance:.3f} m over the table)")
+
+    imported_track = track_hands(imported.rgb, config, n_frames=imported.n_frames, progress=True)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        imported_episode = extract_episode(imported_track, config, recording=source["out"])
+    for w in caught:
+        print("warning:", w.message)
+    tracked_at = time.perf_counter()
+
+    # the original episode, written like a ground truth, is what the imported one is matched against
+    def on_table(xy) -> dict:
+        return {"pixel": list(xy), "world": rec.camera.pixel_to_table(np.asarray(xy)).tolist()}
+
+    reference = {"actions": [{"pinch_close_frame": s.grasp_frame, "pinch_open_frame": s.release_frame,
+                              "pick": on_table(s.pick), "place": on_table(s.place)} for s in episode.steps]}
+    pairs = match_actions(imported_episode, reference, rec.camera)
+    for r in pairs:
+        a, b = episode.steps[r["action"]], imported_episode.steps[r["step"]]
+        r["place_px"] = float(np.linalg.norm(np.subtract(b.place, a.place)))
+        print(f"  action {r['action'] + 1:2d}: frames off {r['grasp_frame_error']:+d} / {r['release_frame_error']:+d}, "
+              f"pick {r['pick_px']:.2f} px = {r['pick_cm']:.2f} cm, place {r['place_px']:.2f} px = "
+              f"{r['place_cm']:.2f} cm apart")
+    depth_frames = [(j, int(k)) for j, k in enumerate(rec.depth_frame_index) if k < len(frames)]
+    depth_error = max(np.abs(imported.depth_units[k].astype(int) - rec.depth_units[j].astype(int)).max()
+                      for j, k in depth_frames) * rec.camera.depth_scale * 1000
+    holes_kept = all(np.array_equal(imported.depth_units[k] == 0, rec.depth_units[j] == 0) for j, k in depth_frames)
+    worst = lambda key: max((r[key] for r in pairs), default=float("nan"))
+    report["realsense"] = {
+        "available": True, "file": str(sdk_file), "file_mb": round(sdk_file.stat().st_size / 1e6, 2),
+        "depth_units_m": source["depth_units_m"], "frames_in_file": source["frames_in_file"],
+        "frames": imported.n_frames, "distance_m": imported.camera.distance,
+        "actions": len(imported_episode.steps), "original_actions": len(episode.steps), "matched": len(pairs),
+        "pick_px_max": worst("pick_px"), "place_px_max": worst("place_px"),
+        "pick_cm_max": worst("pick_cm"), "place_cm_max": worst("place_cm"),
+        "frame_offsets": [[r["grasp_frame_error"], r["release_frame_error"]] for r in pairs],
+        "depth_error_mm_max": float(depth_error), "depth_holes_kept": holes_kept,
+        "seconds": {"export": round(exported - started, 1), "import": round(imported_at - exported, 1),
+                    "track": round(tracked_at - imported_at, 1)}}
+    print(f"{len(imported_episode.steps)} actions from the SDK file, {len(episode.steps)} from the recording, "
+          f"{len(pairs)} paired; picks at most {worst('pick_px'):.2f} px ({worst('pick_cm'):.2f} cm) apart, places "
+          f"{worst('place_px'):.2f} px ({worst('place_cm'):.2f} cm); depth at most {depth_error:.2f} mm off")
+
+    k = episode.steps[0].observation_before if episode.steps and episode.steps[0].observation_before is not None else 0
+    j = imported.depth_index_near(k)
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.2))
+    axes[0].imshow(imported.rgb[k])
+    for a in episode.steps:
+        axes[0].annotate("", xy=a.place, xytext=a.pick, arrowprops=dict(arrowstyle="->", color="yellow", lw=1.5))
+    for b in imported_episode.steps:
+        axes[0].plot(*b.pick, "x", color="cyan", ms=6)
+        axes[0].plot(*b.place, "+", color="cyan", ms=7)
+    axes[0].set_title("actions: original (yellow), imported (cyan: pick x, place +)", fontsize=8)
+    shown = axes[1].imshow(imported.depth(j), cmap="viridis")
+    fig.colorbar(shown, ax=axes[1], label="m")
+    axes[1].set_title(f"imported depth, frame {k}", fontsize=8)
+    difference = (imported.depth(j) - rec.depth(rec.depth_index_near(k))) * 1000
+    shown = axes[2].imshow(difference, cmap="coolwarm", vmin=-1, vmax=1)
+    fig.colorbar(shown, ax=axes[2], label="mm")
+    axes[2].set_title("imported minus original depth", fontsize=8)
+    for ax in axes:
+        ax.set_axis_off()
+    plt.tight_layout()
+    plt.show()
 
 # %%
 out = Path(output_dir)

@@ -96,6 +96,36 @@ def _check_hand_tracking(doc: dict, params: dict, out: Path) -> None:
     assert doc["actions"] == len(Episode.load(out / "01_episode.json").steps) >= 1
     assert 1 <= doc["matched"] <= min(doc["actions"], doc["true_actions_in_frames"])
     assert 0 <= doc["pick_cm_median"] < 3 and 0 <= doc["place_cm_median"] < 3  # a tracked pinch lands near the true one
+    _check_realsense_section(doc, params)
+
+
+#: Camera pixels of one pixel of the 64 x 64 observations (the shipped recordings' 173 px workspace).
+OBSERVATION_PIXEL_PX = 173 / 64
+
+
+def _check_realsense_section(doc: dict, params: dict) -> None:
+    """01, section 6: the same frames written out as an SDK file, imported and tracked again, give
+    the same actions, each within a frame or two and picked and placed within one observation
+    pixel (measured: 1.9 px and 1.6 px at most, grasps and releases at most a frame apart), the
+    depth within half the file's unit; where pyrealsense2 cannot load, the section says so."""
+    from handfold.realsense import RealSenseUnavailable, load_sdk
+
+    section = doc["realsense"]
+    try:
+        load_sdk()
+    except RealSenseUnavailable:
+        assert section == {"available": False, "reason": section["reason"]}
+        assert "pip install 'handfold[realsense]'" in section["reason"]
+        return
+    assert section["available"] and section["frames"] == params["max_frames"]
+    # the shipped recording keeps depth every third frame: the file's depth stream runs at its own rate
+    assert section["frames_in_file"] == {"color": params["max_frames"], "depth": math.ceil(params["max_frames"] / 3),
+                                         "infrared": params["max_frames"]}
+    assert section["original_actions"] == doc["actions"] == section["actions"] == section["matched"]
+    assert section["pick_px_max"] < OBSERVATION_PIXEL_PX and section["place_px_max"] < OBSERVATION_PIXEL_PX
+    assert len(section["frame_offsets"]) == doc["actions"]
+    assert all(abs(offset) <= 2 for pair in section["frame_offsets"] for offset in pair)  # the debounce's 2 frames
+    assert section["depth_error_mm_max"] <= section["depth_units_m"] * 1000 / 2 + 1e-9 and section["depth_holes_kept"]
 
 
 def _check_building_the_dataset(doc: dict, params: dict, out: Path) -> None:

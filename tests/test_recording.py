@@ -56,6 +56,35 @@ def test_depth_at_a_lower_rate(tmp_path):
     assert rec.depth_index_near(4, within=(4, 6)) is None
 
 
+def test_far_depth_is_kept_exactly(tmp_path):
+    """Readings past 8.19 m (and jumps as large between frames) do not fit int16 differences: the
+    writer keeps such depth as plain uint16 frames."""
+    info = CameraInfo.from_camera(Camera(SMALL))
+    rgb, depth, ir = _frames(3)
+    depth[0, :4, :4], depth[1, :4, :4], depth[2, :4, :4] = 65535, 0, 40000
+    with RecordingWriter(tmp_path / "rec", info, fps=15) as w:
+        for k in range(3):
+            w.add(rgb[k], depth[k], ir[k])
+    assert np.array_equal(open_recording(tmp_path / "rec").depth_units, depth)
+
+
+def test_a_recording_without_ir(tmp_path):
+    info = CameraInfo.from_camera(Camera(SMALL))
+    rgb, depth, ir = _frames(3)
+    with RecordingWriter(tmp_path / "rec", info, fps=15, ir=False) as w:
+        with pytest.raises(ValueError, match="no IR stream"):
+            w.add(rgb[0], depth[0], ir[0])
+        for k in range(3):
+            w.add(rgb[k], depth[k], None)
+    rec = open_recording(tmp_path / "rec")
+    assert rec.ir is None and rec.n_frames == 3 and "ir" not in rec.info["streams"]
+    assert not (tmp_path / "rec" / "ir.mp4").exists()
+    w = RecordingWriter(tmp_path / "other", info, fps=15)
+    with pytest.raises(ValueError, match="ir must be"):
+        w.add(rgb[0], depth[0], None)
+    w.abort()
+
+
 def test_existing_output_is_not_overwritten(tmp_path):
     _write(tmp_path / "rec")
     with pytest.raises(FileExistsError):

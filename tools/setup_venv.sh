@@ -54,6 +54,26 @@ else
   fi
 fi
 
+# pyrealsense2's Linux wheel (handfold import-realsense, tests/test_realsense.py) links the system's
+# libusb-1.0, which a fresh Debian or Ubuntu lacks: installed here when missing (as root, or with
+# password-less sudo), else a warning saying what to install.
+has_libusb() { "$py" -c "import ctypes; ctypes.CDLL('libusb-1.0.so.0')" 2>/dev/null; }
+if [ "$(uname -s)" = Linux ] && ! has_libusb; then
+  as_root=
+  if [ "$(id -u)" != 0 ] && command -v sudo >/dev/null 2>&1 && sudo -n true 2>/dev/null; then as_root="sudo -n"; fi
+  if command -v apt-get >/dev/null 2>&1 && { [ "$(id -u)" = 0 ] || [ -n "$as_root" ]; }; then
+    echo "setup: installing the system's libusb-1.0 (apt-get install libusb-1.0-0), which pyrealsense2 needs"
+    export DEBIAN_FRONTEND=noninteractive
+    $as_root apt-get install -y -q libusb-1.0-0 >/dev/null 2>&1 ||
+      { $as_root apt-get update -q >/dev/null && $as_root apt-get install -y -q libusb-1.0-0 >/dev/null; } || true
+  fi
+  if ! has_libusb; then
+    echo "setup: warning: libusb-1.0 is missing and could not be installed here; pyrealsense2 (handfold" >&2
+    echo "       import-realsense, tests/test_realsense.py) cannot load until it is: 'apt-get install libusb-1.0-0'" >&2
+    echo "       (Debian, Ubuntu) or 'dnf install libusb1' (Fedora)" >&2
+  fi
+fi
+
 wanted=$(version_of "$py")
 key="$wanted $("$py" -c 'import hashlib; print(hashlib.sha256(open("requirements.txt", "rb").read() + open("pyproject.toml", "rb").read()).hexdigest()[:16])')"
 stamp="$VENV/.handfold-installed"

@@ -6,6 +6,8 @@
                                          record rendered-hand demonstration videos
     handfold track RECORDING [--out episode.json]
                                          MediaPipe hand tracking -> pick-and-place episode
+    handfold import-realsense FILE --out DIR
+                                         a RealSense SDK recording (.db3, or .bag) -> recording folder
     handfold build-dataset EPISODES... --out DIR
                                          tracked episodes -> 64x64 dataset (.npz + manifest.json)
     handfold train --model picktoplace --data DIR --steps N --out CKPT
@@ -231,6 +233,27 @@ def _track(args: argparse.Namespace) -> int:
     return rc
 
 
+def _import_realsense(args: argparse.Namespace) -> int:
+    import warnings
+
+    from .realsense import RealSenseUnavailable, RealSenseWarning, import_realsense
+    from .recording import RecordingError
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RealSenseWarning)  # they are in the notes, printed below
+            source = import_realsense(args.file, args.out, overwrite=args.overwrite, distance=args.distance,
+                                      table_size=args.table_size)
+    except (RecordingError, RealSenseUnavailable, ValueError, OSError) as err:
+        return _refuse("import-realsense", err)
+    for note in source["notes"]:
+        print(f"warning: {note}", file=sys.stderr)
+    print(json.dumps({"out": source["out"], "frames": source["frames_played"]["color"],
+                      "depth_frames": source["depth_frames_paired"], "infrared": source["infrared"] is not None,
+                      "distance_m": source["distance_m"]["value"], "device": source["device"].get("name")}))
+    return 0
+
+
 def _check_replaceable(out: Path, file_format: str, what: str) -> None:
     """Refuse to overwrite an existing file that is not one this command writes (its JSON "format"
     is not `file_format`): someone's notes.json, a checkpoint."""
@@ -443,6 +466,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="track a plain video that decodes to far fewer frames than its container declares "
                         "(cut short), instead of refusing it")
     p.set_defaults(func=_track)
+    p = sub.add_parser("import-realsense", help="turn a RealSense SDK recording (.db3, or an older .bag) into a "
+                                                "recording folder (needs pip install 'handfold[realsense]')")
+    p.add_argument("file", help="the .db3 file (or an older SDK's .bag) the RealSense Viewer or SDK recorded")
+    p.add_argument("--out", required=True, help="recording folder to write (rgb.mp4, depth.npz, ir.mp4, ...)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing recording folder")
+    p.add_argument("--distance", type=option(float, above=0),
+                   help="the camera's height over the table, metres (default: the median depth of the first frame)")
+    p.add_argument("--table-size", type=option(float, above=0),
+                   help="side of the square workspace table, metres (default 0.40)")
+    p.set_defaults(func=_import_realsense)
     p = sub.add_parser("build-dataset", help="turn tracked episodes into the 64x64 training dataset")
     p.add_argument("episodes", nargs="+", help="episode JSON files made by `handfold track`")
     p.add_argument("--out", required=True, help="dataset folder to write (manifest.json, train.npz, validation.npz)")

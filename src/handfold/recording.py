@@ -14,10 +14,12 @@ A recording is a folder (docs/design.md section 1):
     timestamps.csv     "frame,time_s" per frame
     ground_truth.json  synthetic recordings only: the true events (read by tests and benchmarks only)
 
-A RealSense recording becomes one by writing its colour frames to rgb.mp4, its depth frames to
-depth.npz (or depth/*.png) and its camera intrinsics to camera.json; `write_camera_json` documents
-the keys. `open_video` reads a plain video file when only tracking is wanted, and `stream_video`
-streams the colour frames of either, decoded on another thread while the tracker works.
+A file the RealSense SDK recorded (.db3 or .bag) becomes one with `handfold import-realsense`
+(`handfold.realsense`); any other camera's by writing its colour frames to rgb.mp4, its depth
+frames to depth.npz (or depth/*.png) and its camera intrinsics to camera.json;
+`write_camera_json` documents the keys. `open_video` reads a plain video file when only tracking
+is wanted, and `stream_video` streams the colour frames of either, decoded on another thread while
+the tracker works.
 
 Writing is atomic: `RecordingWriter` fills a hidden temporary folder beside the target and renames
 it into place only when every stream is complete, so an interrupted write never leaves a folder
@@ -194,12 +196,15 @@ class RecordingWriter:
 
     RGB and IR are H.264 videos (constant quality `crf`); depth is kept for every `depth_every`-th
     frame (a depth camera may run slower than the colour one) and stored losslessly as uint16
-    frame-to-frame differences in `depth.npz`, which a still scene compresses to almost nothing.
+    frame-to-frame differences in `depth.npz`, which a still scene compresses to almost nothing
+    (as plain uint16 frames when a difference does not fit int16: readings past 8.19 m).
     Use it as a context manager: leaving the block by an exception removes the partial output.
+    With `ir=False` the recording has no IR stream (a camera without one): no ir.mp4, and `add`
+    takes None for it.
     """
 
     def __init__(self, path: str | Path, camera: CameraInfo, fps: float, overwrite: bool = False,
-                 depth_every: int = 1, rgb_crf: int = 20, ir_crf: int = 16) -> None:
+                 depth_every: int = 1, rgb_crf: int = 20, ir_crf: int = 16, ir: bool = True) -> None:
         self.path = Path(path)
         if self.path.exists() and not overwrite:
             raise FileExistsError(f"{self.path} already exists; pass overwrite=True (or --overwrite) to replace it")
@@ -222,7 +227,8 @@ class RecordingWriter:
         self._ir: _VideoEncoder | None = None
         try:
             self._rgb = _VideoEncoder(self.tmp / "rgb.mp4", size, self.fps, rgb_crf, gray=False)
-            self._ir = _VideoEncoder(self.tmp / "ir.mp4", size, self.fps, ir_crf, gray=True)
+            if ir:
+                self._ir = _VideoEncoder(self.tmp / "ir.mp4", size, self.fps, ir_crf, gray=True)
         except BaseException:
             self.abort()
             raise
@@ -234,8 +240,10 @@ class RecordingWriter:
     def n_frames(self) -> int:
         return len(self._times)
 
-    def add(self, rgb: np.ndarray, depth_units: np.ndarray, ir: np.ndarray, time_s: float | None = None) -> None:
-        """Append one frame: RGB uint8 (H, W, 3), depth uint16 (H, W), IR uint8 (H, W)."""
+    def add(self, rgb: np.ndarray, depth_units: np.ndarray, ir: np.ndarray | None,
+            time_s: float | None = None) -> None:
+        """Append one frame: RGB uint8 (H, W, 3), depth uint16 (H, W), IR uint8 (H, W) (None when
+        the writer was made with `ir=False`)."""
         if self.closed:
             raise RuntimeError("this recording is closed")
         h, w = self.camera.height, self.camera.width
@@ -243,10 +251,15 @@ class RecordingWriter:
             raise ValueError(f"rgb must be uint8 of shape {(h, w, 3)}, got {rgb.dtype} {rgb.shape}")
         if depth_units.shape != (h, w) or depth_units.dtype != np.uint16:
             raise ValueError(f"depth must be uint16 of shape {(h, w)}, got {depth_units.dtype} {depth_units.shape}")
-        if ir.shape != (h, w) or ir.dtype != np.uint8:
-            raise ValueError(f"ir must be uint8 of shape {(h, w)}, got {ir.dtype} {ir.shape}")
+        if self._ir is None:
+            if ir is not None:
+                raise ValueError("this recording has no IR stream (made with ir=False); pass ir=None")
+        elif ir is None or ir.shape != (h, w) or ir.dtype != np.uint8:
+            got = "None" if ir is None else f"{ir.dtype} {ir.shape}"
+            raise ValueError(f"ir must be uint8 of shape {(h, w)}, got {got}")
         self._rgb.write(rgb)
-        self._ir.write(ir)
+        if self._ir is not None:
+            self._ir.write(ir)
         if self.n_frames % self.depth_every == 0:
             self._depth.append(depth_units.copy())
             self._depth_index.append(self.n_frames)
@@ -261,11 +274,15 @@ class RecordingWriter:
             raise ValueError("a recording needs at least one frame")
         try:
             self._rgb.close()
-            self._ir.close()
+            if self._ir is not None:
+                self._ir.close()
             depth = np.stack(self._depth).astype(np.int32)
-            delta = np.diff(depth, axis=0, prepend=0).astype(np.int16)
-            np.savez_compressed(self.tmp / "depth.npz", depth_delta=delta,
-                                frame_index=np.asarray(self._depth_index, dtype=np.int64))
+            delta = np.diff(depth, axis=0, prepend=0)
+            index = np.asarray(self._depth_index, dtype=np.int64)
+            if delta.min() >= -32768 and delta.max() <= 32767:
+                np.savez_compressed(self.tmp / "depth.npz", depth_delta=delta.astype(np.int16), frame_index=index)
+            else:  # readings past 8.19 m (or jumps as large) do not fit int16 differences: kept as they are
+                np.savez_compressed(self.tmp / "depth.npz", depth=depth.astype(np.uint16), frame_index=index)
             lines = ["frame,time_s"] + [f"{i},{t:.6f}" for i, t in enumerate(self._times)]
             (self.tmp / "timestamps.csv").write_text("\n".join(lines) + "\n")
             write_camera_json(self.tmp, self.camera)
@@ -273,7 +290,8 @@ class RecordingWriter:
                 write_json_atomic(self.tmp / GROUND_TRUTH, ground_truth)
             info = {"format": FORMAT, "version": VERSION, "frames": self.n_frames, "fps": self.fps,
                     "depth_frames": len(self._depth_index), "depth_every": self.depth_every,
-                    "streams": {"rgb": "rgb.mp4", "depth": "depth.npz", "ir": "ir.mp4",
+                    "streams": {"rgb": "rgb.mp4", "depth": "depth.npz",
+                                **({"ir": "ir.mp4"} if self._ir is not None else {}),
                                 "timestamps": "timestamps.csv"},
                     "source": metadata or {}}
             write_json_atomic(self.tmp / "recording.json", info)
@@ -383,7 +401,7 @@ class VideoStream:
                         ok, frame = cap.read()
                         if not ok:
                             break
-                        item = np.ascontiguousarray(frame[:, :, ::-1])
+                        item = cv2.cvtColor(frame, cv2.COLOR_BGR2RGB)  # far faster than a numpy [::-1] copy
                         while not stop.is_set():
                             try:
                                 frames.put(item, timeout=0.1)
