@@ -227,6 +227,9 @@ if sdk_missing:
     report["realsense"] = {"available": False, "reason": sdk_missing}
 else:
     from handfold.realsense import export_recording, import_realsense
+    from handfold.recording import depth_agreement
+    from handfold.truth import compare_episodes
+    from handfold.widgets import plot_copy_check
 
     Path(output_dir).mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
@@ -248,59 +251,33 @@ else:
         print("warning:", w.message)
     tracked_at = time.perf_counter()
 
-    # the original episode, written like a ground truth, is what the imported one is matched against
-    def on_table(xy) -> dict:
-        return {"pixel": list(xy), "world": rec.camera.pixel_to_table(np.asarray(xy)).tolist()}
-
-    reference = {"actions": [{"pinch_close_frame": s.grasp_frame, "pinch_open_frame": s.release_frame,
-                              "pick": on_table(s.pick), "place": on_table(s.place)} for s in episode.steps]}
-    pairs = match_actions(imported_episode, reference, rec.camera)
+    pairs = compare_episodes(episode, imported_episode, rec.camera)  # section 4's rule, the original as truth
     for r in pairs:
-        a, b = episode.steps[r["action"]], imported_episode.steps[r["step"]]
-        r["place_px"] = float(np.linalg.norm(np.subtract(b.place, a.place)))
         print(f"  action {r['action'] + 1:2d}: frames off {r['grasp_frame_error']:+d} / {r['release_frame_error']:+d}, "
               f"pick {r['pick_px']:.2f} px = {r['pick_cm']:.2f} cm, place {r['place_px']:.2f} px = "
               f"{r['place_cm']:.2f} cm apart")
-    depth_frames = [(j, int(k)) for j, k in enumerate(rec.depth_frame_index) if k < len(frames)]
-    depth_error = max(np.abs(imported.depth_units[k].astype(int) - rec.depth_units[j].astype(int)).max()
-                      for j, k in depth_frames) * rec.camera.depth_scale * 1000
-    holes_kept = all(np.array_equal(imported.depth_units[k] == 0, rec.depth_units[j] == 0) for j, k in depth_frames)
-    worst = lambda key: max((r[key] for r in pairs), default=float("nan"))
+    depth = depth_agreement(rec, imported)
+    worst = {key: max((r[key] for r in pairs), default=float("nan"))
+             for key in ("pick_px", "place_px", "pick_cm", "place_cm")}
     report["realsense"] = {
         "available": True, "file": str(sdk_file), "file_mb": round(sdk_file.stat().st_size / 1e6, 2),
         "depth_units_m": source["depth_units_m"], "frames_in_file": source["frames_in_file"],
         "frames": imported.n_frames, "distance_m": imported.camera.distance,
         "actions": len(imported_episode.steps), "original_actions": len(episode.steps), "matched": len(pairs),
-        "pick_px_max": worst("pick_px"), "place_px_max": worst("place_px"),
-        "pick_cm_max": worst("pick_cm"), "place_cm_max": worst("place_cm"),
+        **{f"{key}_max": value for key, value in worst.items()},
         "frame_offsets": [[r["grasp_frame_error"], r["release_frame_error"]] for r in pairs],
-        "depth_error_mm_max": float(depth_error), "depth_holes_kept": holes_kept,
+        "depth_error_mm_max": depth["max_error_mm"], "depth_holes_kept": depth["holes_kept"],
+        "depth_frames_compared": depth["frames"],
         "seconds": {"export": round(exported - started, 1), "import": round(imported_at - exported, 1),
                     "track": round(tracked_at - imported_at, 1)}}
     print(f"{len(imported_episode.steps)} actions from the SDK file, {len(episode.steps)} from the recording, "
-          f"{len(pairs)} paired; picks at most {worst('pick_px'):.2f} px ({worst('pick_cm'):.2f} cm) apart, places "
-          f"{worst('place_px'):.2f} px ({worst('place_cm'):.2f} cm); depth at most {depth_error:.2f} mm off")
+          f"{len(pairs)} paired; picks at most {worst['pick_px']:.2f} px ({worst['pick_cm']:.2f} cm) apart, places "
+          f"{worst['place_px']:.2f} px ({worst['place_cm']:.2f} cm); depth at most {depth['max_error_mm']:.2f} mm "
+          f"off over {depth['frames']} depth frames")
 
     k = episode.steps[0].observation_before if episode.steps and episode.steps[0].observation_before is not None else 0
-    j = imported.depth_index_near(k)
-    fig, axes = plt.subplots(1, 3, figsize=(12, 3.2))
-    axes[0].imshow(imported.rgb[k])
-    for a in episode.steps:
-        axes[0].annotate("", xy=a.place, xytext=a.pick, arrowprops=dict(arrowstyle="->", color="yellow", lw=1.5))
-    for b in imported_episode.steps:
-        axes[0].plot(*b.pick, "x", color="cyan", ms=6)
-        axes[0].plot(*b.place, "+", color="cyan", ms=7)
-    axes[0].set_title("actions: original (yellow), imported (cyan: pick x, place +)", fontsize=8)
-    shown = axes[1].imshow(imported.depth(j), cmap="viridis")
-    fig.colorbar(shown, ax=axes[1], label="m")
-    axes[1].set_title(f"imported depth, frame {k}", fontsize=8)
-    difference = (imported.depth(j) - rec.depth(rec.depth_index_near(k))) * 1000
-    shown = axes[2].imshow(difference, cmap="coolwarm", vmin=-1, vmax=1)
-    fig.colorbar(shown, ax=axes[2], label="mm")
-    axes[2].set_title("imported minus original depth", fontsize=8)
-    for ax in axes:
-        ax.set_axis_off()
-    plt.tight_layout()
+    plot_copy_check(imported.rgb[k], episode, imported_episode, imported.depth(imported.depth_index_near(k)),
+                    rec.depth(rec.depth_index_near(k)), title="imported")
     plt.show()
 
 # %%

@@ -200,3 +200,34 @@ def test_plain_video(tmp_path):
     _write(tmp_path / "rec")
     video = open_video(tmp_path / "rec" / "rgb.mp4")
     assert video.n_frames == 12 and video.image_size == (48, 64) and video.fps == pytest.approx(15)
+
+
+def test_depth_agreement_of_a_copy(tmp_path):
+    """A copy with depth in other units and at another rate is compared frame by frame at the
+    original's depth frames: the largest difference in mm, and whether the holes stayed holes."""
+    from dataclasses import replace
+
+    from handfold.recording import depth_agreement
+
+    rgb, depth, ir = _frames(9)
+    depth[2, 5:8, 5:8] = 0  # a hole in depth frame 2 (colour frame 2)
+    info = CameraInfo.from_camera(Camera(SMALL))
+    with RecordingWriter(tmp_path / "original", info, fps=15, depth_every=1) as w:
+        for k in range(9):
+            w.add(rgb[k], depth[k], ir[k])
+        w.close()
+    # the copy: 1 mm units (0.25 mm readings rounded: at most 0.5 mm off), every third frame, 7 frames kept
+    mm = replace(info, depth_scale=0.001)
+    copy_units = np.rint(depth.astype(np.float64) / 4).astype(np.uint16)
+    with RecordingWriter(tmp_path / "copy", mm, fps=15, depth_every=3) as w:
+        for k in range(7):
+            w.add(rgb[k], copy_units[k], ir[k])
+        w.close()
+    original, copy = open_recording(tmp_path / "original"), open_recording(tmp_path / "copy")
+    found = depth_agreement(original, copy)
+    nearest = {0: 0, 1: 0, 2: 3, 3: 3, 4: 3, 5: 6, 6: 6}  # the copy's depth frames are colour frames 0, 3, 6
+    expected = max(np.abs(copy_units[nearest[k]].astype(float) * 1e-3 - depth[k] * 2.5e-4)[
+        (depth[k] > 0) & (copy_units[nearest[k]] > 0)].max() for k in range(7)) * 1000
+    assert found["frames"] == 7 and found["max_error_mm"] == pytest.approx(expected, abs=1e-9)
+    assert not found["holes_kept"]  # frame 2's hole is compared with frame 3's full copy
+    assert depth_agreement(original, original) == {"max_error_mm": 0.0, "holes_kept": True, "frames": 9}

@@ -54,3 +54,25 @@ def test_one_step_is_not_counted_for_two_actions():
                          {"pinch_close_frame": 12, "pinch_open_frame": 32, "pick": point, "place": point}]}
     episode = Episode("rec", [480, 640], [_step(11, 31, (300, 240), (300, 240))], [], {})
     assert [r["action"] for r in match_actions(episode, truth, camera)] == [0]
+
+
+def test_compare_episodes_pairs_two_trackings_of_one_take():
+    """A second tracking of the same take (a copy through another file format) is scored with the
+    first standing in for the truth: pairs by grasp overlap, offsets signed copy minus original."""
+    from handfold.truth import compare_episodes, episode_as_truth
+
+    camera = Camera()
+    original = Episode("rec", [480, 640], [_step(10, 30, (300, 240), (340, 240)),
+                                           _step(60, 80, (250, 200), (250, 260))], [], {})
+    copy = Episode("copy", [480, 640], [_step(5, 8, (0, 0), (0, 0)),          # a spurious short grasp first
+                                        _step(11, 30, (303, 244), (340, 240)),
+                                        _step(60, 82, (250, 200), (256, 268))], [], {})
+    truth = episode_as_truth(original, camera)
+    assert truth["actions"][1]["pinch_close_frame"] == 60 and truth["actions"][1]["place"]["pixel"] == [250, 260]
+    rows = compare_episodes(original, copy, camera)
+    assert [(r["action"], r["step"]) for r in rows] == [(0, 1), (1, 2)]
+    assert [(r["grasp_frame_error"], r["release_frame_error"]) for r in rows] == [(1, 0), (0, 2)]
+    assert [r["pick_px"] for r in rows] == pytest.approx([5.0, 0.0])
+    assert [r["place_px"] for r in rows] == pytest.approx([0.0, 10.0])
+    metres_per_px = camera.config.distance / camera.config.fx  # on the table, straight below the camera
+    assert rows[1]["place_cm"] == pytest.approx(10 * metres_per_px * 100, rel=0.02)

@@ -639,6 +639,35 @@ def open_recording(path: str | Path) -> Recording:
     return Recording(path)
 
 
+def _depth_m64(recording: Recording, index: int) -> np.ndarray:
+    """Depth frame `index` in metres as float64 (NaN: no reading), exact to the recording's units."""
+    units = recording.depth_units[index]
+    return np.where(units > 0, units * float(recording.camera.depth_scale), np.nan)
+
+
+def depth_agreement(original: Recording, copy: Recording) -> dict:
+    """How a copy of a recording (one written out and read back through another format) keeps its
+    depth: over every depth frame of `original` taken at a colour frame the copy has, compared with
+    the copy's depth frame nearest it, `max_error_mm` (largest difference where both have a reading)
+    and `holes_kept` (no reading exactly where the original had none), and `frames` compared."""
+    worst, holes_kept, compared = 0.0, True, 0
+    for j, frame in enumerate(original.depth_frame_index):
+        if frame >= copy.n_frames:
+            continue
+        k = copy.depth_index_near(int(frame))
+        if k is None:
+            continue
+        a, b = _depth_m64(original, j), _depth_m64(copy, k)
+        if a.shape != b.shape:
+            raise ValueError(f"depth frames of {a.shape} and {b.shape}: not copies of one recording")
+        holes_kept &= bool(np.array_equal(np.isnan(a), np.isnan(b)))
+        both = np.isfinite(a) & np.isfinite(b)
+        if both.any():
+            worst = max(worst, float(np.abs(a[both] - b[both]).max()) * 1000)
+        compared += 1
+    return {"max_error_mm": worst, "holes_kept": holes_kept, "frames": compared}
+
+
 def load_ground_truth(path: str | Path) -> dict:
     """The synthetic ground truth of a recording. For tests and benchmarks only: the pipeline's
     stages infer everything from the camera streams and must never call this."""

@@ -6,6 +6,9 @@ function, so they agree on what "matched" and "off by" mean:
 
     rows = match_actions(episode, load_ground_truth(folder), camera)
 
+`compare_episodes` applies the same rule between two trackings of one take (a recording and its
+copy through another file format, say), the first standing in for the truth.
+
 A true action and a tracked step match when their grasp intervals (pinch closed to pinch opened)
 overlap by an intersection-over-union of at least `overlap`, the usual rule for detected actions;
 each tracked step matches at most one true action, taken in the order of the true actions, each its
@@ -60,4 +63,28 @@ def match_actions(episode, truth: dict, camera: PinholeCamera, overlap: float = 
                      "pick_px": float(np.linalg.norm(np.asarray(step.pick) - np.asarray(action["pick"]["pixel"]))),
                      "pick_cm": _table_cm(camera, step.pick, action["pick"]),
                      "place_cm": _table_cm(camera, step.place, action["place"])})
+    return rows
+
+
+def episode_as_truth(episode, camera: PinholeCamera) -> dict:
+    """A tracked episode in ground_truth.json's form (its steps' grasp intervals, picks and places
+    as pixels and table points), so that another tracking of the same take is scored against it by
+    `match_actions`."""
+    def point(pixel) -> dict:
+        return {"pixel": [float(v) for v in pixel],
+                "world": camera.pixel_to_table(np.asarray(pixel, dtype=np.float64)).tolist()}
+
+    return {"actions": [{"pinch_close_frame": int(s.grasp_frame), "pinch_open_frame": int(s.release_frame),
+                         "pick": point(s.pick), "place": point(s.place)} for s in episode.steps]}
+
+
+def compare_episodes(reference, other, camera: PinholeCamera,
+                     overlap: float = MATCH_IOU) -> list[dict[str, Any]]:
+    """`match_actions` of `other` against `reference` (both tracked from the same take, seen by
+    `camera`): one row per paired step, `action` indexing the reference's steps and `step` the
+    other's, with `place_px` (camera pixels between the two places) added."""
+    rows = match_actions(other, episode_as_truth(reference, camera), camera, overlap)
+    for row in rows:
+        a, b = reference.steps[row["action"]], other.steps[row["step"]]
+        row["place_px"] = float(np.linalg.norm(np.subtract(b.place, a.place)))
     return rows

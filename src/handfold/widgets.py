@@ -60,6 +60,34 @@ def draw_signal(ax, track: HandTrack, config: TrackerConfig | None = None, episo
     ax.legend(loc="upper right", fontsize=7)
 
 
+def plot_copy_check(frame: np.ndarray, reference: Episode, copy: Episode, copy_depth: np.ndarray,
+                    original_depth: np.ndarray, title: str = "imported"):
+    """Three panels for a recording and its copy through another format (a RealSense SDK file, say):
+    the actions tracked on each over one frame (the original's arrows yellow; the copy's picks x and
+    places + cyan), the copy's depth (metres), and the copy's depth minus the original's (mm).
+    Returns the matplotlib figure."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.2))
+    axes[0].imshow(frame)
+    for s in reference.steps:
+        axes[0].annotate("", xy=s.place, xytext=s.pick, arrowprops=dict(arrowstyle="->", color="yellow", lw=1.5))
+    for s in copy.steps:
+        axes[0].plot(*s.pick, "x", color="cyan", ms=6)
+        axes[0].plot(*s.place, "+", color="cyan", ms=7)
+    axes[0].set_title(f"actions: original (yellow), {title} (cyan: pick x, place +)", fontsize=8)
+    shown = axes[1].imshow(copy_depth, cmap="viridis")
+    fig.colorbar(shown, ax=axes[1], label="m")
+    axes[1].set_title(f"{title} depth", fontsize=8)
+    shown = axes[2].imshow((copy_depth - original_depth) * 1000, cmap="coolwarm", vmin=-1, vmax=1)
+    fig.colorbar(shown, ax=axes[2], label="mm")
+    axes[2].set_title(f"{title} minus original depth", fontsize=8)
+    for ax in axes:
+        ax.set_axis_off()
+    fig.tight_layout()
+    return fig
+
+
 class FrameScrubber:
     """A slider (and play button) over frames; redraws the frame and the signal for the chosen one."""
 
