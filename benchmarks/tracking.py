@@ -1,13 +1,31 @@
 """Benchmark of the hand tracker against the synthetic ground truth.
 
     python benchmarks/tracking.py [--recordings data/recordings] [--fresh 5] [--fresh-dir DIR]
+                                  [--gestures 3] [--no-720p]
     python benchmarks/tracking.py --fit-offset      # also re-fit the pinch offset on the training split
 
 Runs `handfold.tracking` on the shipped recordings and on `--fresh` newly generated ones (unseen
 seeds 200.., other skin tones, left hands), matches tracked actions with the true ones (their grasp
-intervals overlapping by an IoU >= `--overlap`), and reports how far off the event frames are, event precision / recall, pick and place errors in
-centimetres on the table, whether the chosen observation frames are truly still and hand-free, and
-end-to-end speed (decoding included). This is a benchmark: it may read ground truth; the tracker does not.
+intervals overlapping by an IoU >= `--overlap`), and reports how far off the event frames are,
+event precision / recall, pick and place errors in centimetres on the table, and whether the chosen
+observation frames are truly still and hand-free. This is a benchmark: it may read ground truth;
+the tracker does not.
+
+Gesture clips (`handfold.synthetic.gestures`, `--gestures` per gesture, seeds 500.., both hands,
+every skin tone, recorded fresh into the temporary folder or `--fresh-dir`): `gesture_false_events`
+counts the actions tracked on clips of a fist, a thumbs-up, a pointing hand and an open palm (no
+pinch: target 0), `cloth_pinch_recall` the share of the true pick-and-places found on clips of a
+pinch that holds cloth (pads a cloth's thickness apart, or the thumb against the side of the index;
+target 1.0); `..._without_posture` gives the same with the posture test off, on the same readings.
+
+Speed, precisely: `frames_per_s` is the demonstration recordings' frames (shipped and fresh) over
+the wall-clock seconds `tracking.track_recording` took on them, one recording after another: the
+colour video decoded on its thread, MediaPipe's plain and mirrored readings, events and episode.
+Nothing else is timed (recording the fresh clips, reading the ground truth and matching happen
+outside). `frames_per_s_720p` is the same for a 1280 x 720, 30 fps demonstration rendered at that
+size (seed 250, three actions), decoded at full size. `speed` says how many cores there were, the
+load averages before and after, and the share of frames MediaPipe read (still frames after a
+frame without a hand are skipped), on which the figure depends.
 
 `--fit-offset` fits the pick and place offsets (the tip midpoint's mean displacement along the
 hand's axis, in units of hand size; MediaPipe reads a pinched index finger as less curled than it
@@ -54,6 +72,85 @@ def record_fresh(out: Path, n: int) -> list[Path]:
     return folders
 
 
+#: The 720p speed clip's camera: the recordings' field of view (vertically) at 1280 x 720.
+CAMERA_720P = dict(image_width=1280, image_height=720, fx=900.0, fy=900.0, cx=639.5, cy=359.5)
+
+
+def record_720p(out: Path) -> Path:
+    """A 1280 x 720, 30 fps demonstration (three actions of seed 250) for `frames_per_s_720p`."""
+    from handfold.synthetic import SKIN_TONES, EpisodeSpec, HandStyle, Timing, record_episode
+    from handfold.world.config import CameraConfig
+
+    folder = out / "episode_720p"
+    if not (folder / "recording.json").exists():
+        spec = EpisodeSpec(seed=250, max_actions=3, camera=CameraConfig(**CAMERA_720P), timing=Timing(fps=30.0),
+                           style=HandStyle(right=True, skin=SKIN_TONES["tan"]))
+        summary = record_episode(spec, folder, overwrite=True)
+        _log(f"recorded {folder.name}: {summary['frames']} frames at 1280x720, {summary['actions']} actions")
+    return folder
+
+
+def evaluate_gesture(folder: Path, config, overlap: float) -> dict:
+    """Track one gesture clip and count its tracked actions, with the posture test and without."""
+    from handfold.recording import load_ground_truth, read_metadata, stream_video
+    from handfold.tracking import TrackingError, extract_episode, track_hands
+    from handfold.truth import match_actions
+
+    gt = load_ground_truth(folder)
+    camera = read_metadata(folder)[0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        track = track_hands(stream_video(folder), config)
+        counts = {}
+        for posture in (True, False):
+            try:
+                episode = extract_episode(track, replace(config, posture=posture), recording=str(folder))
+            except TrackingError:  # no pinch held like one: no action
+                counts[posture] = (0, 0, [])
+                continue
+            rows = match_actions(episode, gt, camera, overlap)
+            counts[posture] = (len(episode.steps), len(rows), [r["pick_cm"] for r in rows])
+    a, b = gt["gesture_frames"]
+    return {"name": folder.name, "gesture": gt["gesture"], "actions": len(gt["actions"]),
+            "steps": counts[True][0], "matched": counts[True][1], "pick_cm": counts[True][2],
+            "steps_without_posture": counts[False][0], "matched_without_posture": counts[False][1],
+            "seen_in_hold": float(np.mean(track.detected[a:b])) if b > a else 0.0}
+
+
+def summarise_gestures(results: list[dict]) -> dict:
+    """The gesture clips' figures: false events on non-pinches, recall on pinches, per gesture."""
+    from handfold.synthetic.gestures import NOT_PINCHES
+
+    gestures = [r for r in results if r["gesture"] in NOT_PINCHES]
+    pinches = [r for r in results if r["gesture"] not in NOT_PINCHES]
+    true = sum(r["actions"] for r in pinches)
+    per = {}
+    for r in results:
+        g = per.setdefault(r["gesture"], {"clips": 0, "steps": 0, "matched": 0, "steps_without_posture": 0,
+                                          "hand_seen_in_hold": []})
+        g["clips"] += 1
+        for key in ("steps", "matched", "steps_without_posture"):
+            g[key] += r[key]
+        g["hand_seen_in_hold"].append(round(r["seen_in_hold"], 2))
+    picks = [c for r in pinches for c in r["pick_cm"]]
+    return {"gesture_clips": len(gestures), "gesture_false_events": sum(r["steps"] for r in gestures),
+            "gesture_false_events_without_posture": sum(r["steps_without_posture"] for r in gestures),
+            "cloth_pinch_clips": len(pinches),
+            "cloth_pinch_recall": round(sum(r["matched"] for r in pinches) / true, 4) if true else None,
+            "cloth_pinch_recall_without_posture": (round(sum(r["matched_without_posture"] for r in pinches) / true, 4)
+                                                   if true else None),
+            "cloth_pinch_extra_steps": sum(r["steps"] - r["matched"] for r in pinches),
+            "cloth_pinch_pick_error_cm_median": round(float(np.median(picks)), 3) if picks else None,
+            "per_gesture": per}
+
+
+def mediapipe_share(track, config) -> float:
+    """The share of a track's frames MediaPipe read: all but the still ones after a frame with no hand."""
+    read = track.motion >= config.still_difference
+    read[1:] |= track.detected[:-1]
+    return float(np.mean(read))
+
+
 def evaluate(folder: Path, config, overlap: float, track=None) -> dict:
     """Track one recording (or reuse `track`) and compare with its ground truth."""
     from handfold.recording import load_ground_truth, read_metadata
@@ -82,6 +179,7 @@ def evaluate(folder: Path, config, overlap: float, track=None) -> dict:
         samples.append((track.landmarks[s.pick_frame], a["pick"]["pixel"], a["pick"]["world"][2]))
         samples.append((track.landmarks[s.place_frame], a["place"]["pixel"], a["place"]["world"][2]))
     return {"name": folder.parent.name + "/" + folder.name, "frames": track.n_frames, "seconds": seconds,
+            "mediapipe_frames": mediapipe_share(track, config) * track.n_frames,
             "steps": len(episode.steps), "actions": len(gt["actions"]), "matched": len(matches),
             "pick_cm": [r["pick_cm"] for r in rows],
             "frame_errors": [abs(r["grasp_frame_error"]) for r in rows] + [abs(r["release_frame_error"]) for r in rows],
@@ -138,7 +236,10 @@ def main() -> int:
     parser.add_argument("--pick-offset", type=float, help="override the pick offset (hand sizes)")
     parser.add_argument("--place-offset", type=float, help="override the place offset (hand sizes)")
     parser.add_argument("--no-mirror", action="store_true", help="read each frame once, not also mirrored")
+    parser.add_argument("--gestures", type=int, default=3, help="gesture clips per gesture (0: none)")
+    parser.add_argument("--no-720p", action="store_true", help="skip the 1280x720 speed clip")
     args = parser.parse_args()
+    load_start = [round(v, 2) for v in os.getloadavg()]
 
     from handfold.tracking import TrackerConfig
 
@@ -156,6 +257,12 @@ def main() -> int:
         fresh_dir = Path(args.fresh_dir or tmp)
         fresh_dir.mkdir(parents=True, exist_ok=True)
         fresh = record_fresh(fresh_dir, args.fresh) if args.fresh else []
+        clips = []
+        if args.gestures:
+            from handfold.synthetic.gestures import record_gesture_set
+
+            clips = record_gesture_set(fresh_dir / "gestures", per_gesture=args.gestures, seed=500)
+        hd = None if args.no_720p else record_720p(fresh_dir)
         fitted = None
         if args.fit_offset:
             fit_on = [p for p in shipped if p.name in train]
@@ -176,16 +283,42 @@ def main() -> int:
                 _log(f"{r['name']}: {r['matched']}/{r['actions']} actions matched, {r['steps']} tracked, "
                      f"pick median {np.median(r['pick_cm']) if r['pick_cm'] else float('nan'):.2f} cm, "
                      f"observations ok {r['obs_ok']}/{r['obs']}, {r['frames'] / r['seconds']:.0f} frames/s")
+        load_demonstrations = [round(v, 2) for v in os.getloadavg()]
+        gesture_results = []
+        for p in clips:
+            r = evaluate_gesture(p, config, args.overlap)
+            gesture_results.append(r)
+            _log(f"{r['name']}: {r['steps']} tracked ({r['steps_without_posture']} without the posture test), "
+                 f"{r['matched']}/{r['actions']} true actions found, hand seen in {r['seen_in_hold']:.0%} of the hold")
+        hd_result = None if hd is None else evaluate(hd, config, args.overlap)
+        if hd_result is not None:
+            _log(f"{hd.name}: {hd_result['matched']}/{hd_result['actions']} actions matched, "
+                 f"{hd_result['frames'] / hd_result['seconds']:.0f} frames/s")
     everything = results["train"] + results["validation"] + results["fresh"]
     if not everything:
         print("no recordings to measure", file=sys.stderr)
         return 2
-    out = {"cores": os.cpu_count(), **summarise(everything),
+    demos = summarise(everything)
+    speed = {"cores": os.cpu_count(), "frames": sum(r["frames"] for r in everything),
+             "seconds": round(sum(r["seconds"] for r in everything), 2),
+             "mediapipe_read_share": round(sum(r["mediapipe_frames"] for r in everything)
+                                           / sum(r["frames"] for r in everything), 3),
+             "load_average_start": load_start, "load_average_after_demonstrations": load_demonstrations,
+             "load_average_end": [round(v, 2) for v in os.getloadavg()],
+             "measures": "frames / wall seconds of tracking.track_recording (decode thread + MediaPipe plain "
+                         "and mirrored + events), demonstration recordings only, one after another"}
+    if hd_result is not None:
+        speed["720p"] = {"frames": hd_result["frames"], "seconds": round(hd_result["seconds"], 2),
+                         "mediapipe_read_share": round(hd_result["mediapipe_frames"] / hd_result["frames"], 3)}
+    out = {"cores": os.cpu_count(), **demos,
+           "frames_per_s_720p": (round(hd_result["frames"] / hd_result["seconds"], 1) if hd_result else None),
+           "720p": summarise([hd_result]) if hd_result else None,
+           **(summarise_gestures(gesture_results) if gesture_results else {}),
            **{group: summarise(results[group]) if results[group] else None for group in results},
            "pick_offset": config.pick_offset, "place_offset": config.place_offset, "offsets_fitted": fitted,
            "thresholds": list(config.thresholds), "model_complexity": config.model_complexity,
-           "mirror": config.mirror,
-           "match_interval_iou": args.overlap}
+           "mirror": config.mirror, "posture": config.posture,
+           "match_interval_iou": args.overlap, "speed": speed}
     print(json.dumps(out))
     return 0
 

@@ -154,3 +154,102 @@ def test_the_shipped_recordings_are_what_todays_code_records():
         np.testing.assert_allclose(action.pick, recorded["pick"]["table"], atol=5e-4)
         np.testing.assert_allclose(action.place, recorded["place"]["table"], atol=5e-4)
         assert action.grasp_width == pytest.approx(recorded["grasp_width"], abs=1e-3)
+
+
+# --------------------------------------------------------------------------- gestures
+@pytest.mark.parametrize("right", [True, False])
+def test_gesture_poses_are_the_postures_they_name(right):
+    """The fist and the thumbs-up fold every finger into the palm, the pointing hand all but the
+    index; the cloth pinch leaves a cloth's thickness between the pads; the lateral pinch puts the
+    thumb's tip against the side of the index's last phalanx, not on its pad."""
+    from handfold.synthetic.hand import (CLOTH_GAP, cloth_pinch_pose, fist_pose, lateral_pinch_pose, open_palm_pose,
+                                         pointing_pose, thumbs_up_pose)
+
+    style = HandStyle(right=right)
+    kin = HandKinematics(style)
+
+    def tip_to_knuckle(pose, finger):
+        kin.set_pose(kin.data, pose)
+        return np.linalg.norm(kin.data.site(f"{finger}_tip").xpos - kin.data.body(f"{finger}_1").xpos)
+
+    straight = {f: tip_to_knuckle(open_palm_pose(), f) for f in ("index", "middle", "ring", "little")}
+    for pose in (fist_pose(style), thumbs_up_pose()):
+        assert all(tip_to_knuckle(pose, f) < 0.45 * straight[f] for f in straight)
+    pointing = pointing_pose(style)
+    assert tip_to_knuckle(pointing, "index") > 0.95 * straight["index"]
+    assert all(tip_to_knuckle(pointing, f) < 0.45 * straight[f] for f in ("middle", "ring", "little"))
+    assert kin.tip_gap(thumbs_up_pose()) > 0.05 and kin.tip_gap(open_palm_pose()) > 0.09
+    assert kin.tip_gap(cloth_pinch_pose(style)) == pytest.approx(CLOTH_GAP, abs=0.0005)
+    lateral = lateral_pinch_pose(style)
+    kin.set_pose(kin.data, lateral)
+    thumb = kin.data.site("thumb_tip").xpos.copy()
+    start, end, radius = kin._phalanx("index", 3)
+    along = np.dot(thumb - start, end - start) / np.dot(end - start, end - start)
+    off_axis = np.linalg.norm(thumb - (start + along * (end - start)))
+    assert 0.2 < along < 0.8  # beside the last phalanx, not at its tip
+    assert off_axis == pytest.approx(radius + kin._radii["thumb"], abs=0.001)  # touching it
+    side = (thumb - start)[1] * (1 if right else -1)
+    assert side > 0.005  # on the thumb's side of the index
+    grip = kin.side_grasp_point(lateral)
+    assert np.linalg.norm(grip - thumb) == pytest.approx(kin._radii["thumb"], abs=0.001)
+
+
+def test_gesture_poses_are_cached_and_demonstrations_keep_their_pinch():
+    """The demonstrations' choreographer still holds the cloth with the solved pads-touching pinch,
+    between the pads (what the shipped recordings were made with), unless told otherwise."""
+    from handfold.synthetic.choreography import Choreographer
+    from handfold.synthetic.hand import cloth_pinch_pose
+    from handfold.world import ClothWorld
+
+    style = HandStyle()
+    kin = HandKinematics(style)
+    chor = Choreographer(ClothWorld(seed=0).camera, kin, np.random.default_rng(0))
+    assert chor.pinch is pinch_pose(style) and np.array_equal(chor.grasp_local, kin.grasp_point(pinch_pose(style)))
+    assert cloth_pinch_pose(style) is cloth_pinch_pose(style)
+    other = Choreographer(ClothWorld(seed=0).camera, kin, np.random.default_rng(0), pinch=cloth_pinch_pose(style),
+                          grasp_of=kin.side_grasp_point)
+    assert np.allclose(other.grasp_local, kin.side_grasp_point(cloth_pinch_pose(style)))
+    assert (other.speed, other.heading) == (chor.speed, chor.heading)  # the same draws from the generator
+
+
+@pytest.fixture(scope="module")
+def gesture_clips(tmp_path_factory):
+    from handfold.synthetic.gestures import GestureSpec, record_gesture
+
+    out = tmp_path_factory.mktemp("gestures")
+    record_gesture(GestureSpec("fist", seed=5, style=HandStyle(right=False), hold=0.6), out / "fist")
+    record_gesture(GestureSpec("cloth_pinch", seed=6, hold=0.6), out / "pinch")
+    return out
+
+
+def test_a_gesture_clip_is_a_recording_with_no_action(gesture_clips):
+    rec, gt = open_recording(gesture_clips / "fist"), load_ground_truth(gesture_clips / "fist")
+    assert rec.info["source"]["generator"] == "handfold.synthetic.gestures" and gt["gesture"] == "fist"
+    assert gt["actions"] == [] and rec.n_frames == gt["frames"] == len(gt["hand_visibility"])
+    (a, b), (c, d) = gt["still_intervals"]
+    start, end = gt["gesture_frames"]
+    assert b <= start < end <= c and end - start == 9  # 0.6 s at 15 fps
+    assert set(gt["hand_visibility"][a:b]) == set(gt["hand_visibility"][c:d]) == {"0"}
+    assert set(gt["hand_visibility"][start:end]) == {"2"}  # the whole hand in view while it holds the fist
+    assert gt["still_frames"][a:b] == "1" * (b - a)
+
+
+def test_a_cloth_pinch_clip_has_one_pick_and_place(gesture_clips):
+    gt = load_ground_truth(gesture_clips / "pinch")
+    (action,) = gt["actions"]
+    assert action["gesture"] == "cloth_pinch" and not action["missed_grasp"]
+    assert action["observation_before"][1] <= action["pinch_close_frame"] < action["pinch_open_frame"]
+    assert action["pinch_open_frame"] < action["observation_after"][0]
+    moved = np.linalg.norm(np.subtract(action["place"]["table"], action["pick"]["table"]))
+    assert 0.05 < moved < 0.11
+
+
+def test_gesture_specs_are_checked():
+    from handfold.synthetic.gestures import GestureSpec, gesture_pose
+
+    with pytest.raises(ValueError, match="gesture must be one of"):
+        GestureSpec("wave", seed=0)
+    with pytest.raises(ValueError, match="hold"):
+        GestureSpec("fist", seed=0, hold=0.0)
+    with pytest.raises(ValueError, match="gesture must be one of"):
+        gesture_pose("wave", HandStyle())

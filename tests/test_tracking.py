@@ -1,8 +1,10 @@
 """The tracker: pinch events, still frames, episodes, the hard cases, and a real recording."""
 
+import itertools
 import json
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -16,11 +18,18 @@ from handfold.tracking import (Episode, HandTrack, PinchEvent, TrackerConfig, Tr
 RECORDINGS = Path(__file__).resolve().parents[1] / "data" / "recordings"
 
 
+#: A hand pointing up, wrist at the origin, middle knuckle 50 px up (its size), held like a pinch:
+#: the index bent forward to the thumb, the other three fingers lightly tucked (pixels, u right, v down).
+_HAND = np.array([[0, 0], [-12, -8], [-20, -20], [-24, -32], [0, -80],  # wrist, thumb (tip set by `hand`)
+                  [-8, -48], [-10, -62], [-10, -72], [0, -80],  # index (tip set by `hand`)
+                  [0, -50], [0, -64], [0, -72], [0, -78],  # middle
+                  [8, -47], [9, -60], [10, -67], [10, -72],  # ring
+                  [16, -42], [18, -52], [19, -58], [20, -62]], dtype=float)  # little
+
+
 def hand(gap: float, at=(100.0, 200.0)) -> np.ndarray:
     """Fake landmarks: a hand of size 50 px pointing up, thumb and index tips `gap` hand sizes apart."""
-    lm = np.zeros((21, 2))
-    lm[:] = at
-    lm[9] = (at[0], at[1] - 50)
+    lm = _HAND + np.asarray(at, dtype=float)
     lm[4] = (at[0] - 25 * gap, at[1] - 80)
     lm[8] = (at[0] + 25 * gap, at[1] - 80)
     return lm
@@ -178,7 +187,8 @@ def test_track_cli_bad_input(tmp_path):
 
 
 def test_tracking_and_the_world_do_not_import_torch():
-    code = ("import sys, handfold.tracking, handfold.recording, handfold.world, handfold.synthetic; "
+    code = ("import sys, handfold.tracking, handfold.recording, handfold.world, handfold.synthetic, "
+            "handfold.synthetic.gestures; "
             "sys.exit('torch' in sys.modules)")
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
 
@@ -242,3 +252,175 @@ def test_track_recordings_writes_one_episode_per_folder_and_keeps_the_warnings_i
     episode = Episode.load(files[0])
     assert episode.recording == str(recording) and len(episode.complete_steps()) >= 3
     assert episode.warnings and not [w for w in caught if issubclass(w.category, TrackingWarning)]
+
+
+# --------------------------------------------------------------------------- posture
+GESTURE_LANDMARKS = Path(__file__).resolve().parent / "data" / "gesture_landmarks.json"
+NOT_PINCHES = {"fist", "thumbs_up", "pointing", "open_palm", "no_hand"}
+PINCHES = {"cloth_pinch", "lateral_pinch", "shipped_pinch"}
+
+
+def fixture_track(grasp: dict) -> HandTrack:
+    """A HandTrack of one grasp's frames as MediaPipe read them (tests/data/gesture_landmarks.json)."""
+    lm = np.array([np.full((21, 2), np.nan) if f is None else f for f in grasp["landmarks"]], dtype=float)
+    detected = np.array(grasp["detected"])
+    n = len(lm)
+    return HandTrack(lm, detected, detected.astype(int), np.where(detected, 0.9, np.nan), np.full(n, 5.0),
+                     (240, 320), ~np.isnan(lm[:, 0, 0]) & ~detected)
+
+
+def posture_faults(config: TrackerConfig) -> dict[str, list]:
+    from handfold.tracking import grasp_posture, pinch_signal, posture_fault
+
+    faults: dict[str, list] = {}
+    for grasp in json.loads(GESTURE_LANDMARKS.read_text())["grasps"]:
+        track = fixture_track(grasp)
+        posture = grasp_posture(track, pinch_signal(track, config), PinchEvent(0, track.n_frames),
+                                config.grasp_threshold)
+        faults.setdefault(grasp["label"], []).append(posture_fault(posture, config))
+    return faults
+
+
+def test_the_posture_test_refuses_fists_thumbs_up_pointing_and_open_hands_and_keeps_pinches():
+    """On landmarks MediaPipe read from rendered gesture clips and shipped recordings: every grasp of
+    a fist, a thumbs-up, a pointing hand or an open hand (and the shipped grasp with no hand in view)
+    is refused, every pinch kept (pads touching, a cloth's thickness apart, the thumb against the
+    side of the index, and the shipped pinches nearest a threshold)."""
+    faults = posture_faults(TrackerConfig())
+    assert set(faults) == NOT_PINCHES | PINCHES
+    for label in NOT_PINCHES:
+        assert all(f is not None for f in faults[label]), (label, faults[label])
+    for label in PINCHES:
+        assert faults[label] == [None] * len(faults[label]), (label, faults[label])
+    # each test refuses something on its own
+    reasons = " ".join(f for label in NOT_PINCHES for f in faults[label])
+    for words in ("seen in only", "index is folded", "index is straight", "other three fingers"):
+        assert words in reasons
+
+
+def test_each_posture_threshold_matters():
+    """Relaxing the seen share, the index reach or the other fingers' extension alone lets some
+    non-pinch through. The index fold refuses what the other fingers' test also refuses on these
+    clips; it is what still refuses a fist or a thumbs-up when that test is relaxed (for hands that
+    pinch with the other fingers folded)."""
+    relaxed = {"min_seen": 0.0, "index_reach_max": 10.0, "others_min": 0.01}
+    for name, value in relaxed.items():
+        faults = posture_faults(replace(TrackerConfig(), **{name: value}))
+        assert any(f is None for label in NOT_PINCHES for f in faults[label]), name
+    no_others = posture_faults(replace(TrackerConfig(), others_min=0.01))
+    neither = posture_faults(replace(TrackerConfig(), others_min=0.01, index_fold_min=0.01))
+    for label in ("fist", "thumbs_up"):
+        assert all(f is not None for f in no_others[label]), label
+        assert any(f is None for f in neither[label]), label
+
+
+def test_a_fist_read_by_mediapipe_is_no_action_unless_the_posture_test_is_off():
+    """A whole clip as the tracker sees it: still frames, the hand closing into a fist (a grasp by
+    the tip distance alone), opening, leaving; MediaPipe's landmarks of a fist in between."""
+    grasps = json.loads(GESTURE_LANDMARKS.read_text())["grasps"]
+    fist = next(g for g in grasps if g["label"] == "fist" and all(g["detected"]))
+    pinch = next(g for g in grasps if g["label"] == "cloth_pinch")
+
+    def clip(grasp: dict) -> HandTrack:
+        held = fixture_track(grasp)
+        open_hand = np.stack([hand(1.2, at=tuple(held.landmarks[0, 0]))] * 6)
+        lm = np.concatenate([np.full((10, 21, 2), np.nan), open_hand, held.landmarks, open_hand,
+                             np.full((10, 21, 2), np.nan)])
+        detected = ~np.isnan(lm[:, 0, 0])
+        motion = np.where(detected, 5.0, 0.1)
+        return HandTrack(lm, detected, detected.astype(int), np.where(detected, 0.9, np.nan), motion, (240, 320))
+
+    with pytest.warns(TrackingWarning, match="not held like a pinch"):
+        with pytest.raises(TrackingError, match="no complete pinch"):
+            extract_episode(clip(fist))
+    assert len(extract_episode(clip(fist), TrackerConfig(posture=False)).steps) == 1
+    assert len(extract_episode(clip(pinch)).steps) == 1
+
+
+def test_posture_features_are_ratios_of_the_hand():
+    from handfold.tracking import hand_posture
+
+    lm = hand(0.3)
+    fold, reach, others = hand_posture(lm)
+    assert np.allclose(hand_posture(lm * 2.5 + 40.0), (fold, reach, others))  # any scale and place
+    turned = (lm - lm[0]) @ np.array([[0.0, -1.0], [1.0, 0.0]]) + lm[0]
+    assert np.allclose(hand_posture(turned), (fold, reach, others))  # any direction
+    assert fold > 1 and 0.3 < reach < 0.9 and others > 1.2
+    assert all(np.isnan(hand_posture(np.zeros((21, 2)))))
+    with pytest.raises(ValueError, match="min_seen"):
+        TrackerConfig(min_seen=1.5)
+
+
+def test_a_grasp_through_a_lost_hand_is_refused():
+    """A pinch that closes, then has no hand for most of its frames, is what a hand closing into a
+    fist gives (MediaPipe loses the fist); a loss short enough to be bridged is still a pinch."""
+    lost = fake_track([1.1] * 5 + [0.3] * 3 + [None] * 12 + [0.3] * 2 + [1.1] * 5)
+    with pytest.warns(TrackingWarning, match="seen in only"):
+        with pytest.raises(TrackingError):
+            extract_episode(bridge_gaps(lost, 4))
+    assert len(extract_episode(bridge_gaps(lost, 4), TrackerConfig(posture=False)).steps) == 1
+
+
+def test_a_16_by_9_video_is_read_unsqueezed():
+    from handfold.tracking import mediapipe_input_size
+
+    config = TrackerConfig()
+    assert mediapipe_input_size((240, 320), config) == (320, 240)
+    assert mediapipe_input_size((480, 640), config) == (320, 240)
+    assert mediapipe_input_size((720, 1280), config) == (320, 180)
+    assert mediapipe_input_size((1280, 720), config) == (135, 240)
+
+
+def test_the_pipelined_readings_are_the_one_at_a_time_ones():
+    """track_hands runs the plain and mirrored readings on their own threads, ahead of each other;
+    each MediaPipe tracker must still see the frames one at a time, in order, as it would alone:
+    the same track as feeding the two readings frame by frame."""
+    import mediapipe as mp
+
+    from handfold.recording import stream_video
+    from handfold.tracking import _hands_seen, average_mirrored, select_hand
+
+    frames = list(itertools.islice(stream_video(RECORDINGS / "episode_000"), 70))
+    track = track_hands(frames)
+    make = lambda: mp.solutions.hands.Hands(static_image_mode=False, max_num_hands=2)  # noqa: E731
+    with make() as plain, make() as mirror:
+        expected, previous = [], None
+        for k, frame in enumerate(frames):
+            read = k == 0 or track.motion[k] >= TrackerConfig().still_difference or track.detected[k - 1]
+            if not read:
+                expected.append(None)
+                continue
+            seen = _hands_seen(plain.process(frame), 320, 240, mirrored=False)
+            seen_m = _hands_seen(mirror.process(np.ascontiguousarray(frame[:, ::-1])), 320, 240, mirrored=True)
+            seen, seen_m = (seen, seen_m) if seen else (seen_m, [])
+            if not seen:
+                expected.append(None)
+                continue
+            cands = [c for c, _ in seen]
+            expected.append(average_mirrored(cands[select_hand(cands, previous, TrackerConfig(), 320)],
+                                             [c for c, _ in seen_m]))
+            previous = expected[-1]
+    for k, lm in enumerate(expected):
+        if track.detected[k] or lm is not None:
+            assert lm is not None and track.detected[k] and np.array_equal(track.landmarks[k], lm), k
+
+
+def test_a_rendered_fist_clip_gives_no_action_and_a_cloth_pinch_clip_one(tmp_path):
+    """End to end: gesture clips rendered now (a fist, held for a second, then opened; a pinch with
+    a cloth's thickness between the pads), read by MediaPipe, tracked. The fist is the clip of the
+    threshold set that MediaPipe reads as a pinch by the tip distance (index fold 0.77, other
+    fingers 0.89): without the posture test it is an action."""
+    from handfold.recording import load_ground_truth, open_recording
+    from handfold.synthetic.gestures import GESTURE_STYLES, GestureSpec, record_gesture
+    from handfold.truth import match_actions
+
+    record_gesture(GestureSpec("fist", seed=402, style=GESTURE_STYLES[2]), tmp_path / "fist")
+    record_gesture(GestureSpec("cloth_pinch", seed=421, style=GESTURE_STYLES[1]), tmp_path / "pinch")
+    with pytest.warns(TrackingWarning, match="not held like a pinch"):
+        with pytest.raises(TrackingError, match="no complete pinch"):
+            track_recording(tmp_path / "fist")
+    without, _ = track_recording(tmp_path / "fist", TrackerConfig(posture=False))
+    assert len(without.steps) == 1
+    episode, _ = track_recording(tmp_path / "pinch")
+    rows = match_actions(episode, load_ground_truth(tmp_path / "pinch"), open_recording(tmp_path / "pinch").camera)
+    assert len(episode.steps) == 1 and len(rows) == 1 and rows[0]["pick_cm"] < 2.0

@@ -14,6 +14,12 @@ frames from its end: a settling cloth can twitch a few frames into a still inter
 recording the 5th frame of one was not truly still), and the paper's code waited for 30 still frames
 at 30 fps.
 
+A pinch is thumb tip meeting index tip with the hand not closed: a fist, a thumbs-up or a pointing
+hand bring the two tips together too (or MediaPipe reads them so). So a grasp only counts when the
+hand holds it like a pinch (`grasp_posture`, `posture_fault`): MediaPipe saw the hand through most
+of the grasp, the index is neither folded into the palm nor straight, and the other three fingers
+are not all folded.
+
 Nothing here imports torch, and nothing reads a synthetic recording's ground truth.
 """
 
@@ -23,11 +29,12 @@ import itertools
 import json
 import math
 import warnings
+from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import nullcontext
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Any, Callable, Iterable, Sequence
 
 import cv2
 import numpy as np
@@ -35,6 +42,9 @@ import numpy as np
 from .checks import FieldError, json_object, number, number_list
 
 THUMB_TIP, INDEX_TIP, WRIST, MIDDLE_MCP = 4, 8, 0, 9
+INDEX_MCP, INDEX_PIP = 5, 6
+#: (knuckle, tip) landmarks of the middle, ring and little fingers.
+OTHER_FINGERS = ((9, 12), (13, 16), (17, 20))
 
 
 class TrackingError(ValueError):
@@ -49,8 +59,10 @@ class TrackingWarning(UserWarning):
 class TrackerConfig:
     """Tracker parameters; the defaults are the measured ones (docs/design.md, section 2).
 
-    `mode` "normalized" thresholds the tip distance divided by hand size; "pixels" thresholds the raw
-    tip distance in pixels of a 640-wide image, like the paper's code (30 px), for comparison.
+    MediaPipe reads frames scaled to fit `input_width` x `input_height`, aspect ratio kept
+    (`mediapipe_input_size`). `mode` "normalized" thresholds the tip distance divided by hand size;
+    "pixels" thresholds the raw tip distance in pixels of a 640-wide image, like the paper's code
+    (30 px), for comparison.
 
     A grasp starts when the normalised distance stays below `grasp_threshold` and ends when it stays
     above `release_threshold`, for `debounce` frames each: a hysteresis, because MediaPipe's reading
@@ -62,6 +74,29 @@ class TrackerConfig:
     tracking mode, run beside the first on another core) and the two readings of the followed hand
     are averaged: its hand model reads a right hand in the mirror as a left one, so the two readings
     err differently. A frame where only one reading finds a hand takes that reading alone.
+
+    `posture`: a grasp counts only when the hand holds it like a pinch (`posture_fault`): thumb and
+    index tips also meet, or are read to, in a fist, a thumbs-up or a pointing hand. Each test is a
+    median over the frames the grasp held (pinch signal below the grasp threshold), in ratios of the
+    hand's own landmarks, so they hold for any hand size, distance and image size:
+
+    - `min_seen`: the share of the grasp's frames (close to open) with the hand's landmarks (found,
+      or bridged across a loss of at most `bridge_gap` frames). A hand closing into a fist reads
+      like a pinch on its way, then is lost while it is a fist: the grasp seems to last through
+      frames with no hand at all. A held pinch is seen throughout.
+    - `index_fold_min`: the index tip's distance from the wrist over its middle joint's (PIP): below
+      1 the tip is folded back towards the palm, as in a fist or a thumbs-up; a pinching index
+      reaches forward to the thumb.
+    - `index_reach_max`: the index tip's distance from its knuckle over the hand size: a straight
+      index reaches further than any thumb, so a "pinch" read with a straight index is MediaPipe
+      misreading an open hand.
+    - `others_min`: the middle, ring and little fingertips' distances from the wrist over their
+      knuckles' (mean of the three): near 1 or below they are folded into the palm, as in a fist,
+      a thumbs-up or a pointing hand. The limitation: a pinch with those three fingers folded as
+      tightly as in a fist is refused too.
+
+    The values are measured (docs/design.md, section 2): MediaPipe's readings of the shipped
+    recordings' pinches and of rendered gesture clips (`handfold.synthetic.gestures`).
     """
 
     input_width: int = 320
@@ -84,6 +119,11 @@ class TrackerConfig:
     pick_offset: float = -0.062
     place_offset: float = -0.137
     mirror: bool = True
+    posture: bool = True
+    min_seen: float = 0.75
+    index_fold_min: float = 0.85
+    index_reach_max: float = 0.85
+    others_min: float = 1.15
 
     def __post_init__(self) -> None:
         if self.mode not in ("normalized", "pixels"):
@@ -97,6 +137,10 @@ class TrackerConfig:
             raise ValueError("debounce and still_min_frames must be >= 1, bridge_gap and observation_margin >= 0")
         if not 0 <= self.observation_margin < self.still_min_frames:
             raise ValueError("observation_margin must lie in [0, still_min_frames)")
+        if not 0.0 <= self.min_seen <= 1.0:
+            raise ValueError(f"min_seen is a share of frames in [0, 1], got {self.min_seen}")
+        if not (0.0 < self.index_fold_min and 0.0 < self.index_reach_max and 0.0 < self.others_min):
+            raise ValueError("the posture thresholds (index_fold_min, index_reach_max, others_min) must be positive")
 
     @property
     def thresholds(self) -> tuple[float, float]:
@@ -192,21 +236,49 @@ def select_hand(candidates: list[np.ndarray], previous: np.ndarray | None, confi
     return int(np.argmin([_pinch_value(c, config, width) for c in candidates]))
 
 
+#: Frames a tracker may read ahead of the slower one before the oldest reading is taken in.
+READ_AHEAD = 8
+
+
+def mediapipe_input_size(image_size: tuple[int, int], config: TrackerConfig) -> tuple[int, int]:
+    """(width, height) of the image MediaPipe reads for frames of `image_size` (height, width): the
+    frame scaled to fit `config.input_width` x `input_height` with its aspect ratio kept, so a 4:3
+    video is read at exactly that size and a 16:9 one at 320 x 180: a hand squeezed to 4:3 is read
+    worse (docs/design.md, section 2)."""
+    h, w = image_size
+    scale = min(config.input_width / w, config.input_height / h)
+    return max(1, round(w * scale)), max(1, round(h * scale))
+
+
+def _reading(process: Callable[[np.ndarray], Any], image: np.ndarray, mirrored: bool) -> Any:
+    """One MediaPipe reading of `image` (flipped left-right first when `mirrored`), on a worker thread."""
+    return process(cv2.flip(image, 1) if mirrored else image)
+
+
 def track_hands(frames: Iterable[np.ndarray], config: TrackerConfig | None = None, n_frames: int | None = None,
                 progress: bool = False) -> HandTrack:
     """Run MediaPipe Hands over RGB frames (uint8, H x W x 3) and return the followed hand's landmarks.
 
     MediaPipe is skipped on frames that are still and follow a frame without a hand (nothing there
-    to find, and it saves a third of the time on a demonstration video).
+    to find, and it saves a third of the time on a demonstration video). A frame of another size
+    than MediaPipe's input (`mediapipe_input_size`) is resized to it once, and the still-scene test
+    reads the resized image, so it means the same at any video size.
+
+    The plain and the mirrored reading each run on a worker thread of their own (MediaPipe releases
+    the GIL), in frame order, so each MediaPipe tracker sees exactly the frames it would one frame at
+    a time, and the faster one runs up to `READ_AHEAD` frames ahead instead of waiting for the other
+    on every frame. Only a still frame waits for the readings before it: whether MediaPipe reads it
+    depends on whether the frame before it had a hand.
     """
     import mediapipe as mp  # imported here so that importing this module stays light
     from tqdm import tqdm
 
     config = config or TrackerConfig()
+    input_size = None
     landmarks, detected, hands_n, scores, motion = [], [], [], [], []
-    prev_small, prev_lm, had_hand = None, None, False
+    state: dict = {"prev_lm": None, "had_hand": False, "two_hands": 0}
     size = None
-    two_hands = 0
+    pending: deque = deque()  # (plain reading, mirrored reading or None) of the frames in flight, in order
 
     def tracker():
         return mp.solutions.hands.Hands(static_image_mode=False, max_num_hands=2,
@@ -214,47 +286,64 @@ def track_hands(frames: Iterable[np.ndarray], config: TrackerConfig | None = Non
                                         min_detection_confidence=config.min_detection_confidence,
                                         min_tracking_confidence=config.min_tracking_confidence)
 
+    def record(lm: np.ndarray | None, n: int = 0, score: float = math.nan) -> None:
+        state["had_hand"] = lm is not None
+        state["prev_lm"] = lm if lm is not None else state["prev_lm"]
+        landmarks.append(lm if lm is not None else np.full((21, 2), np.nan))
+        detected.append(lm is not None)
+        hands_n.append(n)
+        scores.append(score)
+
+    def take_oldest() -> None:
+        """The oldest frame in flight: its readings combined into the followed hand, recorded."""
+        plain, flipped = pending.popleft()
+        h, w = size
+        seen = _hands_seen(plain.result(), w, h, mirrored=False)
+        seen_mirrored = [] if flipped is None else _hands_seen(flipped.result(), w, h, mirrored=True)
+        if not seen:
+            seen, seen_mirrored = seen_mirrored, []
+        if not seen:
+            record(None)
+            return
+        cands = [c for c, _ in seen]
+        pick = select_hand(cands, state["prev_lm"], config, w)
+        state["two_hands"] += len(cands) > 1
+        record(average_mirrored(cands[pick], [c for c, _ in seen_mirrored]), len(cands), seen[pick][1])
+
     with tracker() as hands, (tracker() if config.mirror else nullcontext()) as mirror, \
-            (ThreadPoolExecutor(max_workers=1) if config.mirror else nullcontext()) as pool:
+            ThreadPoolExecutor(max_workers=1) as plain_pool, \
+            (ThreadPoolExecutor(max_workers=1) if config.mirror else nullcontext()) as mirror_pool:
+        prev_small = None
         for frame in tqdm(frames, total=n_frames, desc="tracking", unit="frame", disable=not progress):
             frame = np.asarray(frame)
             if frame.ndim != 3 or frame.shape[2] != 3 or frame.dtype != np.uint8:
                 raise ValueError(f"frames must be RGB uint8 (H, W, 3), got {frame.dtype} {frame.shape}")
             if size is None:
                 size = frame.shape[:2]
+                input_size = mediapipe_input_size(size, config)
             elif frame.shape[:2] != size:
                 raise ValueError(f"frame size changed from {size} to {frame.shape[:2]}")
-            diff, prev_small = _frame_motion(prev_small, frame)
+            small = frame if (size[1], size[0]) == input_size else cv2.resize(frame, input_size,
+                                                                             interpolation=cv2.INTER_AREA)
+            small = np.ascontiguousarray(small)
+            diff, prev_small = _frame_motion(prev_small, small)
             motion.append(diff)
-            lm, n, score = None, 0, math.nan
-            if had_hand or diff >= config.still_difference:
-                h, w = size
-                small = frame if (w, h) == (config.input_width, config.input_height) else cv2.resize(
-                    frame, (config.input_width, config.input_height), interpolation=cv2.INTER_AREA)
-                # the mirrored reading runs beside the plain one (MediaPipe releases the GIL)
-                flipped = None if mirror is None else pool.submit(
-                    mirror.process, np.ascontiguousarray(small[:, ::-1]))
-                seen = _hands_seen(hands.process(np.ascontiguousarray(small)), w, h, mirrored=False)
-                seen_mirrored = [] if flipped is None else _hands_seen(flipped.result(), w, h, mirrored=True)
-                if not seen:
-                    seen, seen_mirrored = seen_mirrored, []
-                if seen:
-                    cands = [c for c, _ in seen]
-                    n = len(cands)
-                    pick = select_hand(cands, prev_lm, config, w)
-                    lm = average_mirrored(cands[pick], [c for c, _ in seen_mirrored])
-                    score = seen[pick][1]
-                    two_hands += n > 1
-            had_hand = lm is not None
-            prev_lm = lm if lm is not None else prev_lm
-            landmarks.append(lm if lm is not None else np.full((21, 2), np.nan))
-            detected.append(lm is not None)
-            hands_n.append(n)
-            scores.append(score)
+            if diff < config.still_difference:
+                while pending:  # read only if the frame before had a hand: wait for its readings
+                    take_oldest()
+                if not state["had_hand"]:
+                    record(None)
+                    continue
+            flipped = None if mirror is None else mirror_pool.submit(_reading, mirror.process, small, True)
+            pending.append((plain_pool.submit(_reading, hands.process, small, False), flipped))
+            while len(pending) > READ_AHEAD:
+                take_oldest()
+        while pending:
+            take_oldest()
     if size is None:
         raise TrackingError("the video has no frames")
-    if two_hands:
-        warnings.warn(f"two hands were in view in {two_hands} frames; following the one that pinches "
+    if state["two_hands"]:
+        warnings.warn(f"two hands were in view in {state['two_hands']} frames; following the one that pinches "
                       "(nearest the previously tracked hand)", TrackingWarning, stacklevel=2)
     track = HandTrack(np.stack(landmarks), np.array(detected), np.array(hands_n), np.array(scores),
                       np.array(motion), tuple(size))
@@ -351,6 +440,68 @@ def still_runs(track: HandTrack, threshold: float, min_frames: int) -> list[tupl
                 runs.append((start, k))
             start = None
     return runs
+
+
+# --------------------------------------------------------------------------- posture
+def hand_posture(landmarks: np.ndarray) -> tuple[float, float, float]:
+    """One frame's posture features (see `TrackerConfig`): index fold (index tip to wrist over index
+    PIP to wrist), index reach (index tip to its knuckle over hand size) and the other three
+    fingers' extension (mean of tip to wrist over knuckle to wrist); NaN where a length is zero."""
+    lm = np.asarray(landmarks, dtype=float)
+
+    def length(a: int, b: int) -> float:
+        return float(np.linalg.norm(lm[a] - lm[b]))
+
+    size, pip = length(WRIST, MIDDLE_MCP), length(WRIST, INDEX_PIP)
+    knuckles = [length(WRIST, mcp) for mcp, _ in OTHER_FINGERS]
+    if min(size, pip, *knuckles) < 1e-6:
+        return math.nan, math.nan, math.nan
+    others = float(np.mean([length(WRIST, tip) / k for (_, tip), k in zip(OTHER_FINGERS, knuckles)]))
+    return length(WRIST, INDEX_TIP) / pip, length(INDEX_MCP, INDEX_TIP) / size, others
+
+
+@dataclass(frozen=True)
+class GraspPosture:
+    """How the hand held one grasp: `seen`, the share of its frames (close to open) with the hand's
+    landmarks (found by MediaPipe, or bridged across a short loss), and the medians of
+    `hand_posture` over the frames it held."""
+
+    seen: float
+    index_fold: float
+    index_reach: float
+    others: float
+
+
+def grasp_posture(track: HandTrack, signal: np.ndarray, event: PinchEvent, grasp: float) -> GraspPosture:
+    """The posture of the hand over one closed grasp: the features of `hand_posture`, as medians over
+    the frames MediaPipe saw the hand with the signal below `grasp` (bridged frames, which are
+    interpolations, only where there are no such frames)."""
+    end = event.open if event.open is not None else track.n_frames
+    frames = np.arange(event.close, end)
+    held = frames[np.isfinite(signal[frames]) & (signal[frames] < grasp)]
+    seen_held = held[track.detected[held]]
+    use = seen_held if seen_held.size else held
+    features = np.array([hand_posture(track.landmarks[k]) for k in use]).reshape(-1, 3)
+    fold, reach, others = (np.nanmedian(features, axis=0) if np.isfinite(features).any()
+                           else (math.nan, math.nan, math.nan))
+    seen = float(np.mean(track.present[frames])) if frames.size else 0.0
+    return GraspPosture(seen, float(fold), float(reach), float(others))
+
+
+def posture_fault(posture: GraspPosture, config: TrackerConfig) -> str | None:
+    """Why a grasp is not held like a pinch (see `TrackerConfig`), or None when it is."""
+    if posture.seen < config.min_seen:
+        return f"the hand was seen in only {posture.seen:.0%} of its frames (a hand lost while closed, as a fist is)"
+    if not all(map(math.isfinite, (posture.index_fold, posture.index_reach, posture.others))):
+        return "its landmarks give no posture"
+    if posture.index_fold < config.index_fold_min:
+        return f"the index is folded into the palm (index fold {posture.index_fold:.3f} < {config.index_fold_min})"
+    if posture.index_reach > config.index_reach_max:
+        return f"the index is straight (index reach {posture.index_reach:.3f} > {config.index_reach_max})"
+    if posture.others < config.others_min:
+        return (f"the other three fingers are folded into the palm (their extension {posture.others:.3f} < "
+                f"{config.others_min})")
+    return None
 
 
 # --------------------------------------------------------------------------- episode
@@ -526,6 +677,14 @@ def extract_episode(track: HandTrack, config: TrackerConfig | None = None, recor
     for ev in flickers:
         warn(f"a {ev.open - ev.close}-frame pinch at frame {ev.close} is too short for an action; ignored")
     events = [ev for ev in events if ev not in flickers]
+    if config.posture:
+        # thumb and index tips meet (or are read to) in a fist, a thumbs-up, a pointing hand too
+        faults = {ev: posture_fault(grasp_posture(track, signal, ev, grasp), config)
+                  for ev in events if ev.open is not None}
+        for ev, fault in faults.items():
+            if fault is not None:
+                warn(f"the grasp at frames {ev.close}-{ev.open} is not held like a pinch: {fault}; ignored")
+        events = [ev for ev in events if faults.get(ev) is None]
     runs = still_runs(track, config.still_difference, config.still_min_frames)
     steps: list[Step] = []
     for i, ev in enumerate(events):

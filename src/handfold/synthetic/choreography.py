@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
@@ -80,15 +81,20 @@ class Choreographer:
     """Turns executed actions into hand-and-cloth frame sequences for one episode."""
 
     def __init__(self, camera: Camera, kinematics: HandKinematics, rng: np.random.Generator,
-                 timing: Timing | None = None, leave_view: bool = True) -> None:
+                 timing: Timing | None = None, leave_view: bool = True, pinch: HandPose | None = None,
+                 grasp_of: Callable[[HandPose], np.ndarray] | None = None) -> None:
+        """`pinch` is the pose that holds the cloth (default: the solved pads-touching pinch) and
+        `grasp_of` where a pose holds it, in the hand frame (default: between the fingertip pads,
+        `HandKinematics.grasp_point`); the gesture clips pass a cloth pinch or a lateral pinch."""
         self.camera = camera
         self.kin = kinematics
         self.rng = rng
         self.timing = timing or Timing()
         self.leave_view = leave_view
         self.open = open_pose()
-        self.pinch = pinch_pose(kinematics.style)
-        self.grasp_local = kinematics.grasp_point(self.pinch)
+        self.pinch = pinch if pinch is not None else pinch_pose(kinematics.style)
+        self.grasp_of = grasp_of if grasp_of is not None else kinematics.grasp_point
+        self.grasp_local = self.grasp_of(self.pinch)
         self.speed = float(rng.uniform(0.85, 1.2))  # this person's overall pace
         self.heading = float(rng.uniform(math.radians(70), math.radians(110)))  # where they stand
 
@@ -107,7 +113,7 @@ class Choreographer:
 
     def _wrist_for(self, grasp: np.ndarray, pose: HandPose, quat: np.ndarray) -> np.ndarray:
         """Wrist position that puts the pinch point of `pose` at world point `grasp`."""
-        local = self.kin.grasp_point(pose) if pose is not self.pinch else self.grasp_local
+        local = self.grasp_of(pose) if pose is not self.pinch else self.grasp_local
         return np.asarray(grasp, dtype=float) - rotation_matrix(quat) @ local
 
     def out_of_view(self, wrist: np.ndarray, quat: np.ndarray, pose: HandPose, margin_px: float = 12.0) -> bool:

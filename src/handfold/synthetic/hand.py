@@ -10,6 +10,11 @@ a palm ellipsoid, three phalanges per finger, an opposable thumb with a two-hing
 forearm and an optional sleeve. The pinch pose is solved by inverse kinematics so that the thumb
 and index fingertips touch; the point where they meet is the grasp point the choreography puts on
 the cloth.
+
+For the tracker's posture test (`handfold.synthetic.gestures`) the hand also makes postures that
+are not pinches (`fist_pose`, `thumbs_up_pose`, `pointing_pose`, `open_palm_pose`) and two more
+pinches that hold cloth (`cloth_pinch_pose`: the pads a cloth's thickness apart;
+`lateral_pinch_pose`: the thumb against the side of the index). The demonstrations use none of them.
 """
 
 from __future__ import annotations
@@ -252,8 +257,9 @@ class HandKinematics:
         index, thumb = self.tips(pose)
         return float(np.linalg.norm(thumb - index)) - self._radii["index"] - self._radii["thumb"]
 
-    def solve_pinch(self) -> HandPose:
-        """The pinch pose: index and thumb tips touching, near a natural prior, other fingers tucked."""
+    def solve_pinch(self, gap: float = 0.0) -> HandPose:
+        """The pinch pose: index and thumb tips touching (or `gap` metres apart, a held cloth's
+        thickness), near a natural prior, other fingers tucked."""
         from scipy.optimize import minimize
 
         base = dict(_PINCH_PRIOR)
@@ -266,20 +272,161 @@ class HandKinematics:
             return HandPose({**base, **dict(zip(_PINCH_JOINTS, x))})
 
         def cost(x: np.ndarray) -> float:
-            return 1e4 * self.tip_gap(pose_of(x)) ** 2 + 0.05 * float(np.sum((x - prior) ** 2))
+            return 1e4 * (self.tip_gap(pose_of(x)) - gap) ** 2 + 0.05 * float(np.sum((x - prior) ** 2))
 
         result = minimize(cost, prior, method="L-BFGS-B", bounds=bounds)
         pose = pose_of(result.x)
-        gap = self.tip_gap(pose)
-        if abs(gap) > 0.002:
-            raise RuntimeError(f"could not close the pinch: fingertips stay {gap * 1000:.1f} mm apart")
+        miss = self.tip_gap(pose) - gap
+        if abs(miss) > 0.002:
+            raise RuntimeError(f"could not close the pinch: fingertips stay {(miss + gap) * 1000:.1f} mm apart")
         return pose
+
+    def _phalanx(self, finger: str, phalanx: int) -> tuple[np.ndarray, np.ndarray, float]:
+        """After `set_pose`: a phalanx's (1 proximal .. 3 distal) two ends and radius, hand frame."""
+        start = self.data.body(f"{finger}_{phalanx}").xpos.copy()
+        end = (self.data.body(f"{finger}_{phalanx + 1}").xpos if phalanx < 3 else self.data.site(f"{finger}_tip").xpos)
+        radius = float(self.model.geom_size[self.model.body(f"{finger}_{phalanx}").geomadr[0], 0])
+        return start, end.copy(), radius
+
+    def phalanx_surface_point(self, pose: HandPose, fingers: tuple[str, ...], outward, along: float = 0.5,
+                              phalanx: int = 2) -> np.ndarray:
+        """Where a thumb tip resting on a phalanx (2: middle, 3: distal) of `fingers` has its centre
+        (hand frame): the mean point `along` the phalanges, moved `outward` (made perpendicular to
+        them) by the phalanx's radius plus the thumb tip's."""
+        self.set_pose(self.data, pose)
+        bones = [self._phalanx(f, phalanx) for f in fingers]
+        starts, ends = np.array([b[0] for b in bones]), np.array([b[1] for b in bones])
+        axis = (ends - starts).mean(axis=0)
+        axis /= np.linalg.norm(axis)
+        out = np.asarray(outward, dtype=float)
+        out = out - np.dot(out, axis) * axis
+        out /= np.linalg.norm(out)
+        radius = float(np.mean([b[2] for b in bones]))
+        return (starts + along * (ends - starts)).mean(axis=0) + out * (radius + self._radii["thumb"])
+
+    def solve_thumb(self, base: HandPose, target: np.ndarray, prior: tuple[float, float, float, float]) -> HandPose:
+        """`base` with the thumb's four joints solved (near `prior`) to put its tip cap's centre at
+        `target` (hand frame); a RuntimeError when the thumb cannot get within 3 mm of it."""
+        from scipy.optimize import minimize
+
+        x0 = np.array(prior, dtype=float)
+        bounds = [tuple(self._ranges[self.names.index(n)]) for n in _THUMB_JOINTS]
+        target = np.asarray(target, dtype=float)
+
+        def pose_of(x: np.ndarray) -> HandPose:
+            return HandPose({**base.angles, **dict(zip(_THUMB_JOINTS, x))})
+
+        def cost(x: np.ndarray) -> float:
+            return 1e4 * float(np.sum((self.tips(pose_of(x))[1] - target) ** 2)) + 0.05 * float(np.sum((x - x0) ** 2))
+
+        pose = pose_of(minimize(cost, x0, method="L-BFGS-B", bounds=bounds).x)
+        miss = float(np.linalg.norm(self.tips(pose)[1] - target))
+        if miss > 0.003:
+            raise RuntimeError(f"the thumb cannot reach its place: {miss * 1000:.1f} mm short")
+        return pose
+
+    def side_grasp_point(self, pose: HandPose) -> np.ndarray:
+        """Where a lateral pinch holds cloth (hand frame): halfway across the gap between the thumb
+        tip's cap and the index's last phalanx, on the line from the cap's centre to the phalanx.
+        Defined for any pose, so a hand closing into the lateral pinch moves this point smoothly."""
+        self.set_pose(self.data, pose)
+        thumb = self.data.site_xpos[self._sites["thumb"]].copy()
+        start, end, radius = self._phalanx("index", 3)
+        bone = end - start
+        nearest = start + float(np.clip(np.dot(thumb - start, bone) / np.dot(bone, bone), 0.0, 1.0)) * bone
+        gap = thumb - nearest
+        d = float(np.linalg.norm(gap))
+        if d < 1e-9:
+            return nearest
+        return nearest + gap / d * (radius + 0.5 * (d - radius - self._radii["thumb"]))
 
 
 @lru_cache(maxsize=32)
 def pinch_pose(style: HandStyle) -> HandPose:
     """The solved pinch pose of a hand style (cached: solving takes ~0.1 s)."""
     return HandKinematics(style).solve_pinch()
+
+
+# --------------------------------------------------------------------------- gestures
+# Postures a tracker must not take for a pinch (fist, thumbs-up, pointing, open palm) and pinches
+# that hold cloth (pads a cloth's thickness apart, thumb against the side of the index), for the
+# gesture clips of `handfold.synthetic.gestures`. Nothing of the demonstrations uses them.
+
+#: The gap a pinch that holds cloth leaves between the pads: a fleece's thickness (metres).
+CLOTH_GAP = 0.0025
+#: A fist's curl (MCP flexion, PIP, DIP in radians; the joints' ranges stop at 1.7, 1.9 and 1.4).
+FIST_CURL = (1.5, 1.75, 1.0)
+#: The index in a lateral pinch (MCP, PIP, DIP flexion): bent further than in the pad pinch, so
+#: that the thumb reaches the side of its last phalanx.
+_LATERAL_INDEX = (0.8, 1.3, 0.35)
+_THUMB_JOINTS = ("thumb_cmc_flex", "thumb_cmc_swing", "thumb_mcp", "thumb_ip")
+
+
+def _finger_angles(fingers, curl: tuple[float, float, float], abduction: float = 0.0) -> dict[str, float]:
+    mcp, pip, dip = curl
+    angles: dict[str, float] = {}
+    for name in fingers:
+        angles.update({f"{name}_mcp_flex": mcp, f"{name}_mcp_abd": abduction, f"{name}_pip": pip,
+                       f"{name}_dip": dip})
+    return angles
+
+
+def open_palm_pose() -> HandPose:
+    """A flat open hand, fingers straight and spread, thumb out: the posture furthest from a pinch."""
+    angles: dict[str, float] = {}
+    for name, splay in zip(FINGERS, (0.22, 0.04, -0.14, -0.32)):
+        angles.update({f"{name}_mcp_flex": 0.0, f"{name}_mcp_abd": splay, f"{name}_pip": 0.06, f"{name}_dip": 0.04})
+    angles.update({"thumb_cmc_flex": -0.25, "thumb_cmc_swing": -0.35, "thumb_mcp": 0.05, "thumb_ip": 0.05})
+    return HandPose(angles)
+
+
+def thumbs_up_pose() -> HandPose:
+    """The four fingers curled into a fist and the thumb straight out along the hand's thumb side."""
+    angles = _finger_angles(FINGERS, FIST_CURL)
+    angles.update({"thumb_cmc_flex": -0.45, "thumb_cmc_swing": -0.4, "thumb_mcp": 0.0, "thumb_ip": 0.0})
+    return HandPose(angles)
+
+
+@lru_cache(maxsize=32)
+def fist_pose(style: HandStyle) -> HandPose:
+    """A closed fist: every finger curled (`FIST_CURL`), the thumb wrapped across the middle phalanges
+    of the index and middle fingers (solved, so its pad rests on them for any hand size)."""
+    kin = HandKinematics(style)
+    base = HandPose(_finger_angles(FINGERS, FIST_CURL))
+    target = kin.phalanx_surface_point(base, ("index", "middle"), outward=(0.0, 0.0, -1.0))
+    return kin.solve_thumb(base, target, prior=(0.7, 0.9, 0.5, 0.4))
+
+
+@lru_cache(maxsize=32)
+def pointing_pose(style: HandStyle) -> HandPose:
+    """The index pointing straight, the other fingers curled, the thumb holding the middle finger down."""
+    kin = HandKinematics(style)
+    angles = _finger_angles(("middle", "ring", "little"), FIST_CURL)
+    angles.update({"index_mcp_flex": 0.05, "index_mcp_abd": 0.03, "index_pip": 0.08, "index_dip": 0.05})
+    base = HandPose(angles)
+    target = kin.phalanx_surface_point(base, ("middle",), outward=(0.0, 0.0, -1.0))
+    return kin.solve_thumb(base, target, prior=(0.7, 0.9, 0.5, 0.4))
+
+
+@lru_cache(maxsize=32)
+def cloth_pinch_pose(style: HandStyle, gap: float = CLOTH_GAP) -> HandPose:
+    """A pinch that holds cloth: the demonstration pinch solved with the pads `gap` metres apart."""
+    return HandKinematics(style).solve_pinch(gap)
+
+
+@lru_cache(maxsize=32)
+def lateral_pinch_pose(style: HandStyle) -> HandPose:
+    """A pinch with the thumb's pad against the thumb side of the index's last phalanx (not its
+    pad), the index bent (`_LATERAL_INDEX`) and the other fingers tucked as in the demonstration
+    pinch; the cloth is held between them (`HandKinematics.side_grasp_point`)."""
+    kin = HandKinematics(style)
+    angles = {n: v for n, v in pinch_pose(style).angles.items() if not n.startswith("thumb")}
+    mcp, pip, dip = _LATERAL_INDEX
+    angles.update({"index_mcp_flex": mcp, "index_pip": pip, "index_dip": dip, "index_mcp_abd": 0.0})
+    base = HandPose(angles)
+    side = 1.0 if style.right else -1.0
+    target = kin.phalanx_surface_point(base, ("index",), outward=(0.0, side, 0.0), along=0.5, phalanx=3)
+    return kin.solve_thumb(base, target, prior=(-0.1, 0.6, 0.3, 0.3))
 
 
 def hand_quaternion(yaw: float, pitch: float, roll: float = 0.0) -> np.ndarray:
