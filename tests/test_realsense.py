@@ -445,6 +445,20 @@ def test_unreadable_files_are_refused(tmp_path, renders):
         assert not (tmp_path / "rec").exists()
 
 
+def test_a_stalled_playback_is_an_error(tmp_path, renders, monkeypatch):
+    """Playback that stops delivering frames before the end of the file (here: it never resumes
+    from the pause the importer starts it in) ends in a clear error within the stall limit, not a
+    wait for ever, and leaves nothing at the destination."""
+    sdk_file = tmp_path / "take.db3"
+    record_sdk_file(sdk_file, renders)
+    monkeypatch.setattr(rs.playback, "resume", lambda self: None)
+    monkeypatch.setattr(realsense, "STALL_S", 0.5)
+    started = time.monotonic()
+    with pytest.raises(RealSenseError, match="no frame for 0.5 s"):
+        import_realsense(sdk_file, tmp_path / "rec", progress=False)
+    assert time.monotonic() - started < 20 and not (tmp_path / "rec").exists()
+
+
 def test_a_failure_midway_leaves_nothing(tmp_path, renders, monkeypatch):
     """An error after some frames were written: no folder at the destination, no partial one beside it."""
     sdk_file = tmp_path / "take.db3"

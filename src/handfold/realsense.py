@@ -49,6 +49,7 @@ import sqlite3
 import struct
 import tempfile
 import threading
+import time
 import warnings
 from collections import deque
 from contextlib import closing, contextmanager
@@ -76,6 +77,9 @@ COLOUR_FORMATS = ("rgb8", "bgr8", "rgba8", "bgra8")
 MAX_BUFFERED = 32
 #: Frames played ahead of the encoders.
 AHEAD = 8
+#: Seconds without a frame, the file not yet at its end, after which playback is taken to have
+#: stalled (an SDK read error on its own thread ends no stream otherwise).
+STALL_S = 30.0
 
 
 class RealSenseError(RecordingError):
@@ -362,8 +366,11 @@ class _Playback:
     of the consumer than `ahead` frames and never drops one. Iterate once.
     """
 
-    def __init__(self, rs: Any, device: Any, profiles: list[Any], ahead: int = AHEAD) -> None:
+    def __init__(self, rs: Any, device: Any, profiles: list[Any], path: Path, ahead: int = AHEAD,
+                 stall_s: float | None = None) -> None:
         self.rs = rs
+        self.path = path
+        self.stall_s = STALL_S if stall_s is None else stall_s
         self.device = device
         self.playback = device.as_playback()
         self.profiles = profiles
@@ -405,12 +412,17 @@ class _Playback:
                 opened.append(sensor)
                 sensor.start(on_frame)
             playback.resume()
+            last = time.monotonic()
             while True:
                 try:
                     yield frames.get(timeout=0.05)
+                    last = time.monotonic()
                     continue
                 except queue.Empty:
                     pass
+                if not ended.is_set() and time.monotonic() - last > self.stall_s:
+                    raise RealSenseError(self.path, f"playback delivered no frame for {self.stall_s:g} s before "
+                                                    "the end of the file (a damaged file?)")
                 if ended.is_set() and closer is None:
                     # the last frames may still be on their way: closing the sensors waits for them
                     closer = threading.Thread(target=self._close, args=(opened,), daemon=True)
@@ -609,7 +621,7 @@ class _Import:
         total = self.in_file["color"] if self.in_file else None
         try:
             with tqdm(total=total, desc=f"import {self.path.name}", unit="frame", disable=not progress) as bar:
-                for frame in _Playback(self.rs, self.device, list(self.chosen.values())):
+                for frame in _Playback(self.rs, self.device, list(self.chosen.values()), self.path):
                     name = ids.get(frame.get_profile().unique_id())
                     if name is None:
                         continue

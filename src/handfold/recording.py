@@ -191,6 +191,22 @@ class _VideoEncoder:
             self._gen = None
 
 
+def _depth_deltas(frames: list[np.ndarray]) -> np.ndarray | None:
+    """The uint16 depth frames as int16 frame-to-frame differences (the first against zero), one
+    frame at a time so that memory stays at one more copy of the frames; None when a difference
+    does not fit int16."""
+    out = np.empty((len(frames), *frames[0].shape), dtype=np.int16)
+    previous = np.zeros(frames[0].shape, dtype=np.int32)
+    for k, frame in enumerate(frames):
+        current = frame.astype(np.int32)
+        delta = current - previous
+        if delta.min() < -32768 or delta.max() > 32767:
+            return None
+        out[k] = delta
+        previous = current
+    return out
+
+
 class RecordingWriter:
     """Writes a recording folder frame by frame; `close()` makes it appear, atomically.
 
@@ -276,13 +292,12 @@ class RecordingWriter:
             self._rgb.close()
             if self._ir is not None:
                 self._ir.close()
-            depth = np.stack(self._depth).astype(np.int32)
-            delta = np.diff(depth, axis=0, prepend=0)
             index = np.asarray(self._depth_index, dtype=np.int64)
-            if delta.min() >= -32768 and delta.max() <= 32767:
-                np.savez_compressed(self.tmp / "depth.npz", depth_delta=delta.astype(np.int16), frame_index=index)
+            delta = _depth_deltas(self._depth)
+            if delta is not None:
+                np.savez_compressed(self.tmp / "depth.npz", depth_delta=delta, frame_index=index)
             else:  # readings past 8.19 m (or jumps as large) do not fit int16 differences: kept as they are
-                np.savez_compressed(self.tmp / "depth.npz", depth=depth.astype(np.uint16), frame_index=index)
+                np.savez_compressed(self.tmp / "depth.npz", depth=np.stack(self._depth), frame_index=index)
             lines = ["frame,time_s"] + [f"{i},{t:.6f}" for i, t in enumerate(self._times)]
             (self.tmp / "timestamps.csv").write_text("\n".join(lines) + "\n")
             write_camera_json(self.tmp, self.camera)

@@ -325,7 +325,7 @@ def track_hands(frames: Iterable[np.ndarray], config: TrackerConfig | None = Non
                 raise ValueError(f"frame size changed from {size} to {frame.shape[:2]}")
             small = frame if (size[1], size[0]) == input_size else cv2.resize(frame, input_size,
                                                                              interpolation=cv2.INTER_AREA)
-            small = np.ascontiguousarray(small)
+            small = frame.copy() if small is frame else np.ascontiguousarray(small)  # read on other threads
             diff, prev_small = _frame_motion(prev_small, small)
             motion.append(diff)
             if diff < config.still_difference:

@@ -74,7 +74,7 @@ class GestureSpec:
 
 def _attitude(gesture: str, chor: Choreographer, rng: np.random.Generator, right: bool) -> tuple[float, np.ndarray]:
     """The hand's heading and orientation while it holds `gesture`: a demonstration's attitude,
-    except that a thumbs-up is rolled 60-90 degrees (thumb towards the camera) and an open palm is
+    except that a thumbs-up is rolled 25-75 degrees (thumb towards the camera) and an open palm is
     shown back or palm up at random."""
     yaw, pitch, roll = chor._attitude()
     side = 1.0 if right else -1.0
