@@ -118,6 +118,11 @@ plt.show()
 # hand-free interval before the grasp, and the one after at the end of the first such interval after
 # the release (both `observation_margin` frames from the interval's end): the cloth has settled there,
 # and the hand is as far away as it gets.
+#
+# Thumb and index tips also meet in a fist, a thumbs-up or a pointing hand, so a grasp counts only if
+# the hand holds it like a pinch (`TrackerConfig.posture`): seen for most of the grasp, the index
+# neither folded into the palm nor straight, the other three fingers not curled in. A grasp that fails
+# is dropped with a warning saying which test it failed (printed below, with the others).
 
 # %%
 with warnings.catch_warnings(record=True) as caught:
