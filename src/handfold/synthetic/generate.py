@@ -67,6 +67,54 @@ def _gt_point(camera, point3: np.ndarray, table_xy: np.ndarray) -> dict:
             "table": [float(table_xy[0]), float(table_xy[1])]}
 
 
+class FrameEmitter:
+    """Renders script frames into a recording, keeping the per-frame truth a camera cannot give.
+
+    For each `ScriptFrame`: the cloth scene (rendered again only when its particles changed), the
+    hand over it, composed and written; and, per frame, how much of the hand is in view and whether
+    the frame is truly still (no pixel of hand, arm or sleeve in view, now or in the frame before,
+    and no particle moved more than `AT_REST` since the frame before). `depth_noise`, when given,
+    turns each depth image into the one written (sensor noise). Demonstrations and gesture clips
+    (`handfold.synthetic.gestures`) are both recorded through it.
+    """
+
+    def __init__(self, world: ClothWorld, renderer: HandRenderer, writer: RecordingWriter,
+                 depth_noise: Callable[[np.ndarray], np.ndarray] | None = None) -> None:
+        self.world, self.renderer, self.writer = world, renderer, writer
+        self.depth_noise = depth_noise
+        self.visibility: list[int] = []
+        self.still_truth: list[bool] = []
+        self._positions: np.ndarray | None = None
+        self._scene = None
+        self._seen = False
+
+    def emit(self, frames: list[ScriptFrame]) -> None:
+        """Render and write `frames`, in order."""
+        camera, world, renderer = self.world.camera, self.world, self.renderer
+        for f in frames:
+            prev = self._positions
+            # "at rest" as a camera can tell: no particle moved more than AT_REST metres since the last frame
+            cloth_moved = prev is not None and f.positions is not prev and \
+                float(np.max(np.abs(f.positions - prev))) > AT_REST
+            if f.positions is not prev:
+                self._positions = f.positions
+                self._scene = camera.render(f.positions, world.faces, None, surface_offset=world.sim.radius)
+            hand = None if f.hand is None else renderer.render(f.hand.pose, f.hand.wrist, f.hand.quat)
+            self.visibility.append(renderer.visibility() if hand is not None else 0)
+            seen = hand is not None and bool(hand.mask.any())  # any pixel of hand, arm or sleeve
+            self.still_truth.append(not seen and not cloth_moved and not self._seen)
+            self._seen = seen
+            frame = compose(camera, self._scene, hand)
+            depth = frame.depth if self.depth_noise is None else self.depth_noise(frame.depth)
+            self.writer.add(frame.rgb, camera.depth_to_uint16(depth), frame.ir)
+
+    def frame_truth(self) -> dict:
+        """The ground truth's per-frame strings: `hand_visibility` (0 out of view, 1 partly, 2 fully)
+        and `still_frames` (1 where the frame is truly still)."""
+        return {"hand_visibility": "".join(str(v) for v in self.visibility),
+                "still_frames": "".join("1" if v else "0" for v in self.still_truth)}
+
+
 def record_episode(spec: EpisodeSpec, out: str | Path, overwrite: bool = False,
                    progress: Callable[[int], None] | None = None) -> dict:
     """Record one demonstration episode into the folder `out`; returns its summary.
@@ -96,34 +144,13 @@ def record_episode(spec: EpisodeSpec, out: str | Path, overwrite: bool = False,
     except BaseException:
         renderer.close()
         raise
-    cache: dict[str, object] = {"positions": None, "frame": None}
-    visibility: list[int] = []
-    still_truth: list[bool] = []
-    last_seen = [False]
+    noisy = spec.depth_noise and camera.config.depth_noise > 0
+    frames_out = FrameEmitter(world, renderer, writer, depth_noise=(
+        lambda depth: depth + noise_rng.normal(0.0, camera.config.depth_noise, depth.shape).astype(np.float32))
+        if noisy else None)
 
     def emit(frames: list[ScriptFrame]) -> None:
-        for f in frames:
-            prev = cache["positions"]
-            # "at rest" as a camera can tell: no particle moved more than AT_REST metres since the last frame
-            cloth_moved = prev is not None and f.positions is not prev and \
-                float(np.max(np.abs(f.positions - prev))) > AT_REST
-            if f.positions is not cache["positions"]:
-                cache["positions"] = f.positions
-                cache["frame"] = camera.render(f.positions, world.faces, None, surface_offset=world.sim.radius)
-            scene = cache["frame"]
-            hand = None
-            if f.hand is not None:
-                hand = renderer.render(f.hand.pose, f.hand.wrist, f.hand.quat)
-            visibility.append(renderer.visibility() if hand is not None else 0)
-            # truly still: no pixel of the hand in view, now or in the last frame, and the cloth at rest
-            seen = hand is not None and bool(hand.mask.any())  # any pixel of hand, arm or sleeve
-            still_truth.append(not seen and not cloth_moved and not last_seen[0])
-            last_seen[0] = seen
-            frame = compose(camera, scene, hand)
-            depth = frame.depth
-            if spec.depth_noise and camera.config.depth_noise > 0:
-                depth = depth + noise_rng.normal(0.0, camera.config.depth_noise, depth.shape).astype(np.float32)
-            writer.add(frame.rgb, camera.depth_to_uint16(depth), frame.ir)
+        frames_out.emit(frames)
         if progress is not None:
             progress(len(frames))
 
@@ -163,9 +190,7 @@ def record_episode(spec: EpisodeSpec, out: str | Path, overwrite: bool = False,
         outcome = {"initial": history[0].to_dict(), "isc": max(m.coverage for m in history),
                    "best_iou": history[best].iou, "best_step": best, "success": success}
         ground_truth = {"seed": spec.seed, "actions": gt_actions, "still_intervals": stills, "outcome": outcome,
-                        "hand": style.to_dict(), "frames": writer.n_frames,
-                        "hand_visibility": "".join(str(v) for v in visibility),
-                        "still_frames": "".join("1" if v else "0" for v in still_truth),
+                        "hand": style.to_dict(), "frames": writer.n_frames, **frames_out.frame_truth(),
                         "note": ("frame intervals are [start, end); pixels are (u, v) in this recording; "
                                  "hand_visibility per frame: 0 out of view, 1 partly, 2 fully in view; still_frames per "
                                  "frame: 1 where no pixel of the hand or arm is in view and no cloth particle moved more "

@@ -31,10 +31,10 @@ from ..geometry import NARROW_GRASP
 from ..world.actions import min_jerk, pick_and_place
 from ..world.config import CameraConfig, WorldConfig
 from .choreography import Choreographer, HandState, ScriptFrame, Timing
-from .generate import AT_REST, DEPTH_EVERY, RECORD_EVERY, RECORDING_CAMERA, _gt_point
+from .generate import DEPTH_EVERY, RECORD_EVERY, RECORDING_CAMERA, FrameEmitter, _gt_point
 from .hand import (SKIN_TONES, SLEEVE_COLOURS, HandKinematics, HandPose, HandStyle, cloth_pinch_pose, fist_pose,
                    hand_quaternion, lateral_pinch_pose, open_palm_pose, pointing_pose, thumbs_up_pose)
-from .scene import HandRenderer, compose
+from .scene import HandRenderer
 
 #: Postures that bring no cloth along: a tracker must report no action for them.
 NOT_PINCHES = ("fist", "thumbs_up", "pointing", "open_palm")
@@ -149,24 +149,8 @@ def record_gesture(spec: GestureSpec, out: str | Path, overwrite: bool = False) 
     except BaseException:
         renderer.close()
         raise
-    visibility: list[int] = []
-    still_truth: list[bool] = []
-    state = {"positions": None, "scene": None, "seen": False}
-
-    def emit(frames: list[ScriptFrame]) -> None:
-        for f in frames:
-            prev = state["positions"]
-            moved = prev is not None and f.positions is not prev and float(np.max(np.abs(f.positions - prev))) > AT_REST
-            if f.positions is not prev:
-                state["positions"] = f.positions
-                state["scene"] = camera.render(f.positions, world.faces, None, surface_offset=world.sim.radius)
-            hand = None if f.hand is None else renderer.render(f.hand.pose, f.hand.wrist, f.hand.quat)
-            visibility.append(renderer.visibility() if hand is not None else 0)
-            seen = hand is not None and bool(hand.mask.any())
-            still_truth.append(not seen and not moved and not state["seen"])
-            state["seen"] = seen
-            frame = compose(camera, state["scene"], hand)
-            writer.add(frame.rgb, camera.depth_to_uint16(frame.depth), frame.ir)
+    frames_out = FrameEmitter(world, renderer, writer)
+    emit = frames_out.emit
 
     actions: list[dict] = []
     stills: list[list[int]] = []
@@ -211,8 +195,7 @@ def record_gesture(spec: GestureSpec, out: str | Path, overwrite: bool = False) 
             stills.append(list(last.still_before))
         ground_truth = {"seed": spec.seed, "gesture": spec.gesture, "actions": actions, "still_intervals": stills,
                         "gesture_frames": hold, "hand": style.to_dict(), "frames": writer.n_frames,
-                        "hand_visibility": "".join(str(v) for v in visibility),
-                        "still_frames": "".join("1" if v else "0" for v in still_truth),
+                        **frames_out.frame_truth(),
                         "note": ("a gesture clip: frame intervals are [start, end); gesture_frames is the hold of the "
                                  "posture (a pinch clip: the frames the pinch closes and opens); a posture that is not "
                                  "a pinch has no action; hand_visibility and still_frames as in a demonstration")}
@@ -225,7 +208,7 @@ def record_gesture(spec: GestureSpec, out: str | Path, overwrite: bool = False) 
         raise
     finally:
         renderer.close()
-    return {"path": str(out), "gesture": spec.gesture, "seed": spec.seed, "frames": len(visibility),
+    return {"path": str(out), "gesture": spec.gesture, "seed": spec.seed, "frames": len(frames_out.visibility),
             "actions": len(actions), "hand": style.to_dict()}
 
 
