@@ -60,7 +60,7 @@ from typing import Any, Callable, Iterator
 import cv2
 import numpy as np
 
-from .recording import FORMAT, CameraInfo, RecordingError, RecordingWriter, open_recording
+from .recording import FORMAT, CameraInfo, RecordingError, RecordingWriter, put_until, open_recording
 
 #: Metres per depth unit of a recording folder (docs/design.md section 1): an L515's 0.25 mm.
 CONTRACT_DEPTH_SCALE = 0.00025
@@ -132,7 +132,6 @@ class NearestMatcher:
         self.others = others
         self._leads: deque[Timed] = deque()
         self._buffers: dict[str, list[Timed]] = {name: [] for name in others}
-        self._last_lead: float | None = None
         self._ended = False
 
     def add_lead(self, frame: Timed) -> list[tuple[Timed, dict[str, Timed | None]]]:
@@ -162,7 +161,6 @@ class NearestMatcher:
                 break
             self._leads.popleft()
             done.append((lead, {name: self._nearest(name, lead.time_ms) for name in self.others}))
-            self._last_lead = lead.time_ms
         return done
 
     def _nearest(self, stream: str, t: float) -> Timed | None:
@@ -187,9 +185,20 @@ def depth_to_contract_units(units: np.ndarray, depth_scale: float) -> tuple[np.n
     """uint16 depth in units of `depth_scale` metres -> uint16 in CONTRACT_DEPTH_SCALE (0.25 mm)
     units, rounded to the nearest unit and clipped to 65535 (16.4 m); 0 ("no reading") stays 0.
     Also returns how many pixels were clipped."""
-    if not (math.isfinite(depth_scale) and depth_scale > 0):
-        raise ValueError(f"depth_scale must be a positive number of metres per unit, got {depth_scale!r}")
-    converted = np.rint(units.astype(np.float64) * (float(depth_scale) / CONTRACT_DEPTH_SCALE))
+    return _convert_depth(units, depth_scale, CONTRACT_DEPTH_SCALE, keep_readings=False)
+
+
+def _convert_depth(units: np.ndarray, from_scale: float, to_scale: float,
+                   keep_readings: bool) -> tuple[np.ndarray, int]:
+    """uint16 depth from units of `from_scale` to units of `to_scale` metres, rounded and clipped to
+    65535, 0 kept as "no reading"; with `keep_readings` a reading never rounds down to 0. Also
+    returns how many pixels were clipped."""
+    for scale in (from_scale, to_scale):
+        if not (math.isfinite(scale) and scale > 0):
+            raise ValueError(f"depth_scale must be a positive number of metres per unit, got {scale!r}")
+    converted = np.rint(units.astype(np.float64) * (float(from_scale) / float(to_scale)))
+    if keep_readings:
+        converted = np.where(units > 0, np.maximum(converted, 1), 0)
     clipped = int(np.count_nonzero(converted > 65535))
     return np.clip(converted, 0, 65535).astype(np.uint16), clipped
 
@@ -388,12 +397,7 @@ class _Playback:
 
         def on_frame(frame: Any) -> None:  # on the SDK's thread
             frame.keep()
-            while not abandon.is_set():
-                try:
-                    frames.put(frame, timeout=0.1)
-                    return
-                except queue.Full:
-                    continue
+            put_until(frames, frame, abandon)
 
         by_sensor: dict[int, tuple[Any, list[Any]]] = {}
         sensors = self.device.query_sensors()
@@ -865,13 +869,7 @@ def depth_to_sdk_units(units: np.ndarray, from_scale: float, to_scale: float) ->
     """uint16 depth in units of `from_scale` metres -> uint16 in units of `to_scale` metres (what a
     camera with that depth_scale reports), rounded and clipped to 65535; 0 ("no reading") stays 0
     and a reading never rounds down to it. Also returns how many pixels were clipped."""
-    for scale in (from_scale, to_scale):
-        if not (math.isfinite(scale) and scale > 0):
-            raise ValueError(f"depth scales must be positive numbers of metres per unit, got {scale!r}")
-    converted = np.rint(units.astype(np.float64) * (float(from_scale) / float(to_scale)))
-    converted = np.where(units > 0, np.maximum(converted, 1), 0)
-    clipped = int(np.count_nonzero(converted > 65535))
-    return np.clip(converted, 0, 65535).astype(np.uint16), clipped
+    return _convert_depth(units, from_scale, to_scale, keep_readings=True)
 
 
 def export_recording(folder: str | Path, path: str | Path, *, depth_scale: float = 0.001,

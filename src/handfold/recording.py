@@ -346,6 +346,18 @@ class RecordingWriter:
 
 
 # ---------------------------------------------------------------------- reader
+def put_until(frames: queue.Queue, item: object, stop: threading.Event, poll_s: float = 0.1) -> bool:
+    """Put `item` into the bounded queue `frames`, waiting while it is full, unless `stop` is set
+    first (a consumer that quit): the producer threads' hand-over. Returns whether it was put."""
+    while not stop.is_set():
+        try:
+            frames.put(item, timeout=poll_s)
+            return True
+        except queue.Full:
+            continue
+    return False
+
+
 def _open_capture(path: Path) -> cv2.VideoCapture:
     if not path.exists():
         raise RecordingError(f"video {path} does not exist")
@@ -416,13 +428,8 @@ class VideoStream:
                         ok, frame = cap.read()
                         if not ok:
                             break
-                        item = cv2.cvtColor(frame, cv2.COLOR_BGR2RGB)  # far faster than a numpy [::-1] copy
-                        while not stop.is_set():
-                            try:
-                                frames.put(item, timeout=0.1)
-                                break
-                            except queue.Full:
-                                continue
+                        rgb = cv2.cvtColor(frame, cv2.COLOR_BGR2RGB)  # far faster than a numpy [::-1] copy
+                        put_until(frames, rgb, stop)
                 finally:
                     cap.release()
             except Exception as err:  # handed to the consumer, which raises it
