@@ -1,6 +1,6 @@
 """Benchmark of the seeing demonstrator: how well it smooths and folds, and how consistently it acts.
 
-    python benchmarks/demonstrator.py [--episodes 50] [--seed 20000] [--workers 2] [--oracle]
+    python benchmarks/demonstrator.py [--episodes 50] [--seed 20000] [--workers 2] [--oracle] [--pull gap|normal]
 
 Runs the seeing demonstrator (`handfold.world.SeeingDemonstrator`, which is handed camera frames
 only) from `--episodes` crumpled starts with seeds `--seed`, `--seed` + 1, ... The default seeds
@@ -17,6 +17,9 @@ move at most 2 pixels of the 64x64 observation (1.25 cm). Perturbations:
 - `over_under` (on constructed flat states, `--pairs` of them): a corner folded over the cloth
   against the same corner tucked under it, which look alike from above.
 
+`--pull` chooses the seeing demonstrator's smoothing pull (`SeeingSettings.pull`: "gap", the
+default, or "normal").
+
 With `--oracle` the privileged planner (`ScriptedDemonstrator`, which reads the particles and looks
 ahead on copies of the simulation) runs from the same starts for comparison (about 20 s an episode).
 
@@ -27,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import functools
 import json
 import os
 import sys
@@ -69,7 +73,7 @@ def _settle_noise(world, state, rng: np.random.Generator):
     return trial
 
 
-def episode(seed: int, oracle: bool = False, consistency: bool = True) -> dict:
+def episode(seed: int, oracle: bool = False, consistency: bool = True, pull: str = "gap") -> dict:
     from handfold.world import ClothWorld, ScriptedDemonstrator, SeeingDemonstrator, View, crumpled, episode_success
 
     world = ClothWorld(seed=seed)
@@ -78,7 +82,7 @@ def episode(seed: int, oracle: bool = False, consistency: bool = True) -> dict:
     if oracle:
         demo = ScriptedDemonstrator(world, seed=seed)
     else:
-        demo = SeeingDemonstrator.for_world(world, seed=seed)
+        demo = SeeingDemonstrator.for_world(world, seed=seed, pull=pull)
     history = [world.measure()]
     checks = {"settle": [], "sensor": []}
     start = time.perf_counter()
@@ -111,7 +115,7 @@ def episode(seed: int, oracle: bool = False, consistency: bool = True) -> dict:
             "wall_s": wall}
 
 
-def over_under_pair(seed: int) -> bool:
+def over_under_pair(seed: int, pull: str = "gap") -> bool:
     """Whether the demonstrator acts alike on a corner folded over the cloth and the same corner
     tucked under it (`handfold.world.corner_flap`)."""
     from handfold.world import ClothWorld, SeeingDemonstrator, View, corner_flap
@@ -120,7 +124,8 @@ def over_under_pair(seed: int) -> bool:
     actions = []
     for over in (True, False):
         world.set_state(corner_flap(world, seed, over))
-        actions.append(SeeingDemonstrator.for_world(world, seed=seed).decide(View.of(world.render(noise=False))))
+        demo = SeeingDemonstrator.for_world(world, seed=seed, pull=pull)
+        actions.append(demo.decide(View.of(world.render(noise=False))))
     return _same(world, actions[0], actions[1])
 
 
@@ -161,6 +166,8 @@ def main() -> None:
     parser.add_argument("--pairs", type=int, default=20, help="over/under look-alike pairs")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--oracle", action="store_true", help="also run the privileged planner from the same starts")
+    parser.add_argument("--pull", choices=["gap", "normal"], default="gap",
+                        help="the seeing demonstrator's smoothing pull (SeeingSettings.pull)")
     args = parser.parse_args()
     if args.episodes < 1 or args.workers < 1 or args.pairs < 0:
         parser.error("--episodes and --workers must be >= 1, --pairs >= 0")
@@ -168,8 +175,9 @@ def main() -> None:
     out: dict = {"cores": os.cpu_count()}
     _log(f"seeing demonstrator on {len(seeds)} crumpled seeds from {args.seed} ({args.workers} workers) ...")
     with ProcessPoolExecutor(args.workers) as pool:
-        episodes = _run(pool, episode, seeds)
-        pairs = list(pool.map(over_under_pair, [args.seed + 5000 + k for k in range(args.pairs)]))
+        episodes = _run(pool, functools.partial(episode, pull=args.pull), seeds)
+        pairs = list(pool.map(functools.partial(over_under_pair, pull=args.pull),
+                              [args.seed + 5000 + k for k in range(args.pairs)]))
         out.update(summarise(episodes))
         kept = {name: [c for e in episodes for c in e["checks"][name]] for name in ("settle", "sensor")}
         kept["over_under"] = pairs

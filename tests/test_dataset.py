@@ -238,6 +238,47 @@ def test_negative_picks_lie_on_the_mask_away_from_the_pick():
         assert mask[int(y), int(x)] and np.hypot(x - 30, y - 34) >= 4
 
 
+def test_edge_negatives_lie_along_the_outline_and_leave_plain_negatives_as_they_were():
+    from handfold.dataset import edge_band
+
+    _, mask = _blob()
+    band = edge_band(mask, 2)
+    inner = mask & ~band
+    assert band.any() and inner.any() and not (band & ~mask).any()
+    ys, xs = np.nonzero(band)  # every band pixel is within 2 px of a pixel off the cloth, no inner one is
+    off = np.argwhere(~mask)
+    near = lambda y, x: np.min(np.max(np.abs(off - (y, x)), axis=1)) <= 2
+    assert all(near(y, x) for y, x in zip(ys[::7], xs[::7]))
+    assert not any(near(y, x) for y, x in np.argwhere(inner)[::7])
+    rng = np.random.default_rng(0)
+    picks = [random_negative_pick(mask, rng, avoid=(30, 34), min_distance=4, edge_share=1.0) for _ in range(60)]
+    assert all(band[int(y), int(x)] and np.hypot(x - 30, y - 34) >= 4 for x, y in picks)
+    mixed = [random_negative_pick(mask, rng, edge_share=0.5) for _ in range(200)]
+    share = np.mean([band[int(y), int(x)] for x, y in mixed])
+    plain = np.mean([band[int(y), int(x)] for x, y in (random_negative_pick(mask, rng) for _ in range(200))])
+    assert share > plain + 0.2  # half from the band, against the band's share of the cloth
+    # edge_share 0 draws exactly what the generator drew before edge negatives (values from that code)
+    assert random_negative_pick(mask, np.random.default_rng(5), avoid=(30, 34), min_distance=4).tolist() == [27, 38]
+    assert [random_negative_pick(mask, np.random.default_rng(s)).tolist() for s in (6, 7)] == [[30, 33], [36, 43]]
+
+
+def test_edge_negatives_reach_the_dataset_items(tmp_path):
+    pytest.importorskip("torch")
+    from handfold.dataset import PickPlaceDataset, edge_band
+
+    episodes = Path(__file__).resolve().parents[1] / "data" / "episodes"
+    build_dataset([episodes / "episode_000.json", episodes / "episode_001.json"], tmp_path / "ds",
+                  DatasetConfig(validation=1, augment=AugmentConfig(factor=3)))
+    ds = PickPlaceDataset(tmp_path / "ds", "train", negative_ratio=1.0, seed=0, edge_negatives=1.0)
+    assert len(ds) >= 6
+    for i in range(len(ds)):
+        item = ds[i]
+        x, y = item["pick"].numpy().astype(int)
+        assert bool(item["negative"]) and edge_band(item["mask"][0].numpy())[y, x]
+    with pytest.raises(ValueError, match="edge_negatives"):
+        PickPlaceDataset(tmp_path / "ds", "train", edge_negatives=-0.1)
+
+
 # ---------------------------------------------------------------- building from recordings
 @pytest.fixture(scope="module")
 def recordings(tmp_path_factory, world_factory):

@@ -128,14 +128,42 @@ def test_its_grasp_is_the_papers_rule_on_the_observation(world_factory):
 
 def test_its_settings_are_one_validated_dataclass(world_factory):
     world = world_factory(0)
-    demo = SeeingDemonstrator.for_world(world, seed=0, max_actions=12, overshoot=0.03)
-    assert demo.settings == SeeingSettings(max_actions=12, overshoot=0.03) and demo.max_actions == 12
+    demo = SeeingDemonstrator.for_world(world, seed=0, max_actions=12, pull_length=0.06)
+    assert demo.settings == SeeingSettings(max_actions=12, pull_length=0.06) and demo.max_actions == 12
     assert isinstance(demo.smoothing, SmoothingPlanner) and isinstance(demo.folding, FoldingPlanner)
     assert demo.smoothing.settings is demo.folding.settings is demo.settings
     assert demo.smoothing.grid is demo.folding.grid is demo.grid
     with pytest.raises(ValueError, match="unknown SeeingSettings field"):
         SeeingDemonstrator.for_world(world, max_action=12)
-    for bad in ({"cell": 0.0}, {"overshoot": -0.01}, {"max_actions": 2.5}, {"smooth_coverage": float("nan")},
+    for bad in ({"cell": 0.0}, {"pull_length": 0.0}, {"normal_blur": 0.0}, {"overshoot": -0.01}, {"pull": "towards"}, {"max_actions": 2.5}, {"smooth_coverage": float("nan")},
                 {"fit_turns": ()}):
         with pytest.raises(ValueError, match=f"SeeingSettings.{next(iter(bad))}"):
             SeeingSettings(**bad)
+
+
+@pytest.mark.parametrize("length", [0.04, 0.07])
+def test_a_normal_pull_goes_its_length_out_along_the_outline_normal(world_factory, length):
+    """With `pull="normal"` the pull's end follows from the pick and the outline beside it:
+    `pull_length` along the outward normal, whatever the gap (a "gap" pull has another length)."""
+    import cv2
+
+    from handfold.geometry import ObservationGeometry
+    from handfold.dataset import observe
+
+    world = world_factory(3)
+    world.set_state(corner_flap(world, 3, True))
+    frame = world.render(noise=False)
+    action = _decide(world, seed=3, pull="normal", pull_length=length)
+    assert action.phase == "smooth"
+    inset = SeeingSettings().pick_inset
+    move = action.place - action.pick
+    assert length - 1e-6 <= np.linalg.norm(move) <= length + inset + 1e-6
+    geometry = ObservationGeometry.of(world.camera)
+    mask = observe(frame.depth, frame.ir, geometry).mask
+    soft = cv2.GaussianBlur(mask.astype(np.float32), (0, 0), 1.6)
+    px = np.rint(geometry.to_observation(world.camera.table_to_pixel(action.pick))).astype(int)
+    grad = np.array([cv2.Sobel(soft, cv2.CV_32F, 1, 0)[px[1], px[0]], cv2.Sobel(soft, cv2.CV_32F, 0, 1)[px[1], px[0]]])
+    to_obs = lambda xy: geometry.to_observation(world.camera.table_to_pixel(xy))
+    outward = to_obs(action.place) - to_obs(action.pick)
+    cosine = float(-grad @ outward / (np.linalg.norm(grad) * np.linalg.norm(outward)))
+    assert cosine > np.cos(np.radians(25))

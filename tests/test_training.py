@@ -92,6 +92,29 @@ def test_train_config_round_trips():
         TrainConfig(model=ModelConfig(architecture="pickplace"))
     assert TrainConfig.for_model(ModelConfig(architecture="pickplace")).negative_ratio == 0.0
     assert TrainConfig.for_model(ModelConfig()).negative_ratio == 0.5
+    with pytest.raises(ValueError, match="edge_negatives"):
+        TrainConfig(edge_negatives=1.5)
+    edge = replace(TINY, edge_negatives=0.5)
+    assert TrainConfig.from_dict(json.loads(json.dumps(edge.to_dict()))) == edge
+    assert TrainConfig.from_dict({k: v for k, v in TINY.to_dict().items() if k != "edge_negatives"}) == TINY
+
+
+def test_edge_negatives_reach_the_training_batches(tiny_dataset, tmp_path, monkeypatch):
+    """The config's share of edge negatives is the one the training batches are drawn with."""
+    import handfold.training as training
+
+    made = []
+
+    class Recorded(training.PickPlaceDataset):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            made.append(self.edge_negatives)
+
+    monkeypatch.setattr(training, "PickPlaceDataset", Recorded)
+    train(tiny_dataset, tmp_path / "edge.pt", replace(TINY, steps=2, edge_negatives=0.7), device="cpu", progress=False)
+    assert made == [0.7]
+    with pytest.raises(ValueError, match="edge_negatives"):
+        TrainConfig.for_model(ModelConfig(architecture="pickplace"), edge_negatives=0.5)
 
 
 def test_pickplace_baseline_trains_with_the_same_loop(tiny_dataset, tmp_path):

@@ -308,6 +308,8 @@ def _train(args: argparse.Namespace) -> int:
         output_file(args.out, "the checkpoint")
         model = ModelConfig(architecture=args.model, width=args.width, depth=args.depth, skips=args.skips)
         options = {} if args.negatives is None else {"negative_ratio": args.negatives}
+        if args.edge_negatives:
+            options["edge_negatives"] = args.edge_negatives
         config = TrainConfig.for_model(model, steps=args.steps, lr=args.lr, batch_size=args.batch_size,
                                        validate_every=args.validate_every,
                                        validation_samples=args.validation_samples, seed=args.seed,
@@ -503,6 +505,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--negatives", type=option(float, minimum=0, maximum=1),
                    help="share of negative picks per batch (default 0.5 for picktoplace; 0 = the no-negatives "
                         "ablation; pickplace takes none)")
+    p.add_argument("--edge-negatives", type=option(float, minimum=0, maximum=1), default=0.0,
+                   help="share of the negative picks drawn along the cloth's outline, where demonstrated picks lie "
+                        "(default 0: anywhere on the cloth, as the paper)")
     p.add_argument("--seed", type=_SEED, default=0)
     p.add_argument("--precision", default="float32", choices=["float32", "bfloat16"],
                    help="bfloat16: forward pass under bfloat16 autocast, ~1.5x faster on CPUs with AMX")

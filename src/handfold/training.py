@@ -65,6 +65,9 @@ class TrainConfig:
     batch_size: int = 16
     lr: float = 1e-4
     negative_ratio: float = 0.5
+    #: share of the negatives drawn from the band along the cloth's outline (`dataset.edge_band`), where
+    #: every demonstrated pick lies; the rest anywhere on the cloth (the paper's)
+    edge_negatives: float = 0.0
     validate_every: int = 500
     validation_stride: int = 2
     validation_samples: int = 32  # validation observations scored (evenly spaced); 0 = all
@@ -88,11 +91,16 @@ class TrainConfig:
             raise ValueError(f"precision must be one of {PRECISIONS}, got {self.precision!r}")
         if not 0.0 <= self.negative_ratio <= 1.0:
             raise ValueError(f"negative_ratio must lie in [0, 1], got {self.negative_ratio}")
+        if not 0.0 <= self.edge_negatives <= 1.0:
+            raise ValueError(f"edge_negatives must lie in [0, 1], got {self.edge_negatives}")
         if self.select_on not in SELECTIONS:
             raise ValueError(f"select_on must be one of {SELECTIONS}, got {self.select_on!r}")
         if self.model.architecture == "pickplace" and self.select_on == "val_place_given_pick":
             raise ValueError("the Pick+Place baseline has no pick input, so it cannot be selected on its place "
                              "given the pick: use select_on='val_error'")
+        if self.model.architecture == "pickplace" and self.edge_negatives != 0:
+            raise ValueError("the Pick+Place baseline has no pick input, so it has no negatives to draw along the "
+                             f"outline: edge_negatives must be 0, got {self.edge_negatives}")
         if self.model.architecture == "pickplace" and self.negative_ratio != 0:
             raise ValueError("the Pick+Place baseline has no pick input, so it trains without negatives: "
                              f"negative_ratio must be 0, got {self.negative_ratio}")
@@ -310,7 +318,7 @@ def train(data: str | Path | StoredDataset, out: str | Path, config: TrainConfig
     device = pick_device(device)
     stored = data if isinstance(data, StoredDataset) else load_dataset(data)
     dataset = PickPlaceDataset(stored, split="train", negative_ratio=config.negative_ratio,
-                               sigma=config.model.sigma, seed=config.seed)
+                               sigma=config.model.sigma, seed=config.seed, edge_negatives=config.edge_negatives)
     if len(dataset) == 0:
         raise ValueError(f"dataset {stored.path} has no training samples")
     if abs(config.model.sigma - HEATMAP_SIGMA) > 1e-9:

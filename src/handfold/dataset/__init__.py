@@ -16,7 +16,7 @@ The paper's second stage (notebook 02). The pieces, one job each:
 from .augment import TRANSFORM_FIELDS, AugmentConfig, Transform, augment_action, random_transform
 from .build import (DatasetConfig, DatasetError, EpisodeLabels, LabelledAction, StoredDataset, assign_splits,
                     build_dataset, label_episode, load_dataset, load_or_build_dataset, resolve_recording)
-from .heatmaps import HEATMAP_SIGMA, NEGATIVE_MIN_DISTANCE, gaussian_heatmap, gaussian_heatmaps, random_negative_pick
+from .heatmaps import EDGE_BAND_PX, HEATMAP_SIGMA, NEGATIVE_MIN_DISTANCE, edge_band, gaussian_heatmap, gaussian_heatmaps, random_negative_pick
 from .labels import EROSION_PX, eroded, snap_to_mask
 from ..geometry import IR_THRESHOLD, OBSERVATION_SIZE, ObservationGeometry
 from .observation import HEIGHT_RANGE, Observation, ObservationError, observe, observe_frame, observe_recording
@@ -27,7 +27,7 @@ __all__ = [
     "ObservationError", "ObservationGeometry", "PickPlaceDataset", "StoredDataset", "TRANSFORM_FIELDS",
     "load_or_build_dataset",
     "Transform", "assign_splits", "augment_action", "build_dataset", "eroded", "gaussian_heatmap",
-    "gaussian_heatmaps", "label_episode", "load_dataset", "observe", "observe_frame", "observe_recording",
+    "gaussian_heatmaps", "edge_band", "EDGE_BAND_PX", "label_episode", "load_dataset", "observe", "observe_frame", "observe_recording",
     "random_negative_pick", "random_transform", "resolve_recording", "snap_to_mask",
 ]
 

@@ -32,9 +32,11 @@ class PickPlaceDataset(Dataset):
 
     def __init__(self, source: str | Path | StoredDataset, split: str = "train", negative_ratio: float = 0.5,
                  sigma: float = HEATMAP_SIGMA, seed: int = 0,
-                 negative_min_distance: float = NEGATIVE_MIN_DISTANCE) -> None:
+                 negative_min_distance: float = NEGATIVE_MIN_DISTANCE, edge_negatives: float = 0.0) -> None:
         if not 0.0 <= negative_ratio <= 1.0:
             raise ValueError(f"negative_ratio must lie in [0, 1], got {negative_ratio}")
+        if not 0.0 <= edge_negatives <= 1.0:
+            raise ValueError(f"edge_negatives must lie in [0, 1], got {edge_negatives}")
         stored = source if isinstance(source, StoredDataset) else load_dataset(source)
         arrays = stored[split]
         self.path = stored.path
@@ -48,6 +50,7 @@ class PickPlaceDataset(Dataset):
         self.sigma = float(sigma)
         self.seed = int(seed)
         self.negative_min_distance = float(negative_min_distance)
+        self.edge_negatives = float(edge_negatives)
         self.epoch = 0
         self.size = int(self.observation.shape[-1]) if self.observation.ndim == 3 else 64
 
@@ -71,7 +74,8 @@ class PickPlaceDataset(Dataset):
         pick = self.pick[index]
         place = self.place[index]
         if negative:
-            pick = random_negative_pick(mask, rng, avoid=pick, min_distance=self.negative_min_distance)
+            pick = random_negative_pick(mask, rng, avoid=pick, min_distance=self.negative_min_distance,
+                                        edge_share=self.edge_negatives)
             target = np.zeros((self.size, self.size), np.float32)
         else:
             target = gaussian_heatmap(place, self.size, self.sigma)

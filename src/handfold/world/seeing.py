@@ -20,10 +20,14 @@ numbers are one `SeeingSettings`; its planning is two planners that `SeeingDemon
   the table's centre in x and y and replaced only when a refit overlaps clearly better
   (`SeeingSettings.refit_margin`).
 - **Smoothing** (`SmoothingPlanner`), until the visible coverage reaches
-  `SeeingSettings.smooth_coverage`: the largest gap of the square not covered by cloth is filled by
-  pulling the outline point nearest its deepest point across it, to that point and
-  `SeeingSettings.overshoot` beyond. The pick sits just inside the outline, where the paper's rule
-  grasps every layer.
+  `SeeingSettings.smooth_coverage`: the largest gap of the square not covered by cloth says where
+  to pull, at the outline point nearest the gap's deepest point. With `SeeingSettings.pull`
+  "gap" (the default, which made the shipped recordings) the pull carries that edge across the gap
+  to its deepest point and `SeeingSettings.overshoot` beyond; with "normal" it carries it
+  `SeeingSettings.pull_length` straight out along the outline's outward normal there, so where a
+  pull ends follows from the pick and the outline beside it, which a learner sees (a pull to the
+  gap's far side depends on the square kept in mind; docs/design.md, section 6). The pick sits
+  just inside the outline, where the paper's rule grasps every layer.
 - **Folding** (`FoldingPlanner`): the cloth's corners are the points of the mask reaching farthest
   out along the square's diagonals; the first fold lays a corner (drawn at random) on the opposite
   one. The second fold finds the triangle on the view (its smallest enclosing triangle), takes the
@@ -49,6 +53,8 @@ from ..geometry import ObservationGeometry
 from .camera import IR_CLOTH_THRESHOLD, Camera, Frame
 from .demonstrator import Action
 
+#: Where a smoothing pull can end (`SeeingSettings.pull`).
+PULLS = ("gap", "normal")
 #: A planned move before its grasp width is decided: (pick, place) table points in metres.
 Move = tuple[np.ndarray, np.ndarray]
 
@@ -80,8 +86,17 @@ class SeeingSettings:
     pick_inset: float = 0.003
     """How far inside the outline a pull picks: on the cloth for sure, and within the paper's edge
     distance, so the fingers take every layer there (a wide grasp)."""
+    pull: str = "gap"
+    """Where a smoothing pull ends: "gap" (across the gap to its deepest point and `overshoot` beyond)
+    or "normal" (`pull_length` out along the outline's outward normal at the pick)."""
     overshoot: float = 0.02
-    """How far past the gap's far side a pull carries the cloth edge: it drags back on release."""
+    """("gap" pulls) How far past the gap's far side a pull carries the cloth edge: it drags back on release."""
+    pull_length: float = 0.08
+    """("normal" pulls) How far a pull carries the cloth edge along the outward normal: one length
+    whatever the gap (a pulled edge drags back on release, and a gap left is pulled again)."""
+    normal_blur: float = 0.01
+    """("normal" pulls) Standard deviation of the blur of the mask whose gradient gives the outline's
+    outward normal: the direction of the edge over a couple of centimetres, not of single cells."""
     min_gap: float = 0.0004
     """Gaps smaller than this area are not worth a move."""
     centre_range: float = 0.05
@@ -112,7 +127,7 @@ class SeeingSettings:
     """Sideways offset of the second fold's place (negative: away from the triangle's apex)."""
 
     def __post_init__(self) -> None:
-        for name in ("smooth_coverage", "cell", "fit_shift_step", "edge_tolerance"):
+        for name in ("smooth_coverage", "cell", "fit_shift_step", "edge_tolerance", "pull_length", "normal_blur"):
             self._check(name, above=0)
         for name in ("table_edge", "pick_inset", "overshoot", "min_gap", "centre_range", "refit_margin",
                      "fit_shift", "fold1_pick_inset", "fold2_pick_inset"):
@@ -121,6 +136,8 @@ class SeeingSettings:
             self._check(name)
         for name in ("max_actions", "fold_reserve"):
             self._check(name, integer=True, minimum=0)
+        if self.pull not in PULLS:
+            raise ValueError(f"SeeingSettings.pull must be one of {PULLS}, got {self.pull!r}")
         if not isinstance(self.fit_turns, tuple) or not self.fit_turns:
             raise ValueError(f"SeeingSettings.fit_turns must be a non-empty tuple of degrees, got {self.fit_turns!r}")
         turns = tuple(number(_plain(turn), f"SeeingSettings.fit_turns[{k}]") for k, turn in enumerate(self.fit_turns))
@@ -345,8 +362,7 @@ class SmoothingPlanner:
         """Pulls that fill the remembered square's uncovered gaps, the largest gap first.
 
         For each gap of at least `min_gap`: its deepest point (farthest from the cloth), the outline
-        point nearest it, and a pull of that edge to the deepest point and `overshoot` beyond, picked
-        `pick_inset` inside the outline.
+        point nearest it, and a pull of that edge (`_pull`), picked `pick_inset` inside the outline.
         """
         grid = self.grid
         gap = (self.square_mask(self.square) & ~mask).astype(np.uint8)
@@ -356,6 +372,7 @@ class SmoothingPlanner:
         outline_rc = np.argwhere(outline(mask))
         if outline_rc.size == 0:
             return []
+        normals = self.outward_normals(mask) if self.settings.pull == "normal" else None
         moves = []
         for k in range(1, n):
             area = stats[k, cv2.CC_STAT_AREA] * grid.cell ** 2
@@ -364,26 +381,41 @@ class SmoothingPlanner:
             far = np.where(labels == k, away, -1.0)
             g_rc = np.array(np.unravel_index(int(np.argmax(far)), far.shape))
             e_rc = outline_rc[int(np.argmin(((outline_rc - g_rc) ** 2).sum(axis=1)))]
-            move = self._pull(mask, grid.point(g_rc), grid.point(e_rc))
+            normal = None if normals is None else normals[e_rc[0], e_rc[1]]
+            move = self._pull(mask, grid.point(g_rc), grid.point(e_rc), normal)
             if move is not None:
                 moves.append((area, *move))
         moves.sort(key=lambda m: -m[0])
         return [(p, q) for _, p, q in moves]
 
-    def _pull(self, mask: np.ndarray, g: np.ndarray, e: np.ndarray) -> Move | None:
-        """The pull of the outline point `e` across a gap to its deepest point `g` and `overshoot`
-        beyond, picked `pick_inset` inside the outline (at `e` itself where that is off the mask);
-        None when the two coincide."""
+    def outward_normals(self, mask: np.ndarray) -> np.ndarray:
+        """(n, n, 2) unit vectors (x, y) pointing out of the cloth: minus the gradient of the mask
+        blurred by `normal_blur`; zero where the blurred mask is flat."""
+        sigma = self.settings.normal_blur / self.grid.cell
+        soft = cv2.GaussianBlur(mask.astype(np.float32), (0, 0), sigma)
+        grad = np.stack([cv2.Sobel(soft, cv2.CV_32F, 1, 0, ksize=3), cv2.Sobel(soft, cv2.CV_32F, 0, 1, ksize=3)], -1)
+        size = np.linalg.norm(grad, axis=-1, keepdims=True)
+        return np.where(size > 1e-6, -grad / np.maximum(size, 1e-6), 0.0).astype(np.float64)
+
+    def _pull(self, mask: np.ndarray, g: np.ndarray, e: np.ndarray, normal: np.ndarray | None = None) -> Move | None:
+        """The pull of the outline point `e` for the gap whose deepest point is `g`: with an outward
+        unit `normal` ("normal" pulls, a zero one meaning flat: towards `g` instead) `pull_length`
+        along it, else across to `g` and `overshoot` beyond. Picked `pick_inset` inside the outline
+        (at `e` itself where that is off the mask); None when `g` and `e` coincide."""
         settings = self.settings
         depth = float(np.linalg.norm(g - e))
         if depth < 1e-6:
             return None
-        normal = (g - e) / depth
-        pick = e - settings.pick_inset * normal
+        if normal is not None and np.any(normal):
+            direction, length = normal, settings.pull_length
+        else:
+            direction = (g - e) / depth
+            length = depth + settings.overshoot if normal is None else settings.pull_length
+        pick = e - settings.pick_inset * direction
         rc = self.grid.cell_of(pick)
         if not mask[rc[0], rc[1]]:
             pick = e
-        return pick, self.grid.clip(e + (depth + settings.overshoot) * normal, settings.table_edge)
+        return pick, self.grid.clip(e + length * direction, settings.table_edge)
 
 
 class FoldingPlanner:
