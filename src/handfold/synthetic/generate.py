@@ -11,9 +11,10 @@ from __future__ import annotations
 
 import functools
 import json
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Iterator
 
 import numpy as np
 
@@ -88,6 +89,31 @@ class FrameEmitter:
         self._scene = None
         self._seen = False
 
+    @classmethod
+    def open(cls, world: ClothWorld, renderer: HandRenderer, out: str | Path, fps: float, overwrite: bool = False,
+             depth_noise: Callable[[np.ndarray], np.ndarray] | None = None) -> "FrameEmitter":
+        """An emitter into a new recording folder `out` (depth every `DEPTH_EVERY` frames); the renderer
+        is closed when the folder cannot be opened."""
+        try:
+            writer = RecordingWriter(out, CameraInfo.from_camera(world.camera), fps, overwrite=overwrite,
+                                     depth_every=DEPTH_EVERY)
+        except BaseException:
+            renderer.close()
+            raise
+        return cls(world, renderer, writer, depth_noise)
+
+    @contextmanager
+    def recording(self) -> Iterator["FrameEmitter"]:
+        """Around a recording's script (which ends with `writer.close`): any error aborts the unfinished
+        recording, so nothing is left that looks like one; the renderer is closed either way."""
+        try:
+            yield self
+        except BaseException:
+            self.writer.abort()
+            raise
+        finally:
+            self.renderer.close()
+
     def emit(self, frames: list[ScriptFrame]) -> None:
         """Render and write `frames`, in order."""
         camera, world, renderer = self.world.camera, self.world, self.renderer
@@ -134,20 +160,15 @@ def record_episode(spec: EpisodeSpec, out: str | Path, overwrite: bool = False,
     chor = Choreographer(world.camera, renderer.kinematics, rng, spec.timing, spec.leave_view)
     noise_rng = np.random.default_rng([spec.seed, 11])
     camera = world.camera
-    info = CameraInfo.from_camera(camera)
     substep_dt = world.config.sim.dt * RECORD_EVERY
 
     gt_actions: list[dict] = []
     stills: list[list[int]] = []
-    try:
-        writer = RecordingWriter(out, info, spec.timing.fps, overwrite=overwrite, depth_every=DEPTH_EVERY)
-    except BaseException:
-        renderer.close()
-        raise
     noisy = spec.depth_noise and camera.config.depth_noise > 0
-    frames_out = FrameEmitter(world, renderer, writer, depth_noise=(
+    frames_out = FrameEmitter.open(world, renderer, out, spec.timing.fps, overwrite, depth_noise=(
         lambda depth: depth + noise_rng.normal(0.0, camera.config.depth_noise, depth.shape).astype(np.float32))
         if noisy else None)
+    writer = frames_out.writer
 
     def emit(frames: list[ScriptFrame]) -> None:
         frames_out.emit(frames)
@@ -155,7 +176,7 @@ def record_episode(spec: EpisodeSpec, out: str | Path, overwrite: bool = False,
             progress(len(frames))
 
     history = [world.measure()]
-    try:
+    with frames_out.recording():
         last_hand: HandState | None = None
         still = chor.still(world.state.positions.copy(), writer.n_frames, last_hand)
         emit(still.frames)
@@ -202,11 +223,6 @@ def record_episode(spec: EpisodeSpec, out: str | Path, overwrite: bool = False,
                     "world": world.config.to_dict(), "hand": style.to_dict(),
                     "depth_noise": spec.depth_noise, "leave_view": spec.leave_view}
         writer.close(metadata=metadata, ground_truth=ground_truth)
-    except BaseException:
-        writer.abort()
-        raise
-    finally:
-        renderer.close()
     return {"path": str(out), "seed": spec.seed, "frames": writer.n_frames, "actions": len(gt_actions),
             "demonstration": outcome,
             "bytes": sum(p.stat().st_size for p in Path(out).iterdir())}

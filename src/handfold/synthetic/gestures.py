@@ -25,13 +25,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ..recording import CameraInfo, RecordingWriter
 from ..world import ClothWorld, crumpled
 from ..geometry import NARROW_GRASP
 from ..world.actions import min_jerk, pick_and_place
 from ..world.config import CameraConfig, WorldConfig
 from .choreography import Choreographer, HandState, ScriptFrame, Timing
-from .generate import DEPTH_EVERY, RECORD_EVERY, RECORDING_CAMERA, FrameEmitter, _gt_point
+from .generate import RECORD_EVERY, RECORDING_CAMERA, FrameEmitter, _gt_point
 from .hand import (SKIN_TONES, SLEEVE_COLOURS, HandKinematics, HandPose, HandStyle, cloth_pinch_pose, fist_pose,
                    hand_quaternion, lateral_pinch_pose, open_palm_pose, pointing_pose, thumbs_up_pose)
 from .scene import HandRenderer
@@ -143,19 +142,14 @@ def record_gesture(spec: GestureSpec, out: str | Path, overwrite: bool = False) 
     grasp_of = kin.side_grasp_point if spec.gesture == "lateral_pinch" else None
     chor = Choreographer(world.camera, kin, rng, spec.timing, pinch=pose if pinching else None, grasp_of=grasp_of)
     camera = world.camera
-    try:
-        writer = RecordingWriter(out, CameraInfo.from_camera(camera), spec.timing.fps, overwrite=overwrite,
-                                 depth_every=DEPTH_EVERY)
-    except BaseException:
-        renderer.close()
-        raise
-    frames_out = FrameEmitter(world, renderer, writer)
+    frames_out = FrameEmitter.open(world, renderer, out, spec.timing.fps, overwrite)
+    writer = frames_out.writer
     emit = frames_out.emit
 
     actions: list[dict] = []
     stills: list[list[int]] = []
     hold: list[int] = []
-    try:
+    with frames_out.recording():
         before = world.state.copy()
         first = chor.still(before.positions, writer.n_frames)
         emit(first.frames)
@@ -203,11 +197,6 @@ def record_gesture(spec: GestureSpec, out: str | Path, overwrite: bool = False) 
                     "seed": spec.seed, "hold": spec.hold, "timing": spec.timing.to_dict(),
                     "world": world.config.to_dict(), "hand": style.to_dict()}
         writer.close(metadata=metadata, ground_truth=ground_truth)
-    except BaseException:
-        writer.abort()
-        raise
-    finally:
-        renderer.close()
     return {"path": str(out), "gesture": spec.gesture, "seed": spec.seed, "frames": len(frames_out.visibility),
             "actions": len(actions), "hand": style.to_dict()}
 
