@@ -17,8 +17,8 @@ move at most 2 pixels of the 64x64 observation (1.25 cm). Perturbations:
 - `over_under` (on constructed flat states, `--pairs` of them): a corner folded over the cloth
   against the same corner tucked under it, which look alike from above.
 
-`--pull` chooses the seeing demonstrator's smoothing pull (`SeeingSettings.pull`: "gap", the
-default, or "normal").
+`--pull` chooses the seeing demonstrator's smoothing pull (`SeeingSettings.pull`: "normal", the
+default, or "gap").
 
 With `--oracle` the privileged planner (`ScriptedDemonstrator`, which reads the particles and looks
 ahead on copies of the simulation) runs from the same starts for comparison (about 20 s an episode).
@@ -73,7 +73,7 @@ def _settle_noise(world, state, rng: np.random.Generator):
     return trial
 
 
-def episode(seed: int, oracle: bool = False, consistency: bool = True, pull: str = "gap") -> dict:
+def episode(seed: int, oracle: bool = False, consistency: bool = True, pull: str = "normal") -> dict:
     from handfold.world import ClothWorld, ScriptedDemonstrator, SeeingDemonstrator, View, crumpled, episode_success
 
     world = ClothWorld(seed=seed)
@@ -115,7 +115,7 @@ def episode(seed: int, oracle: bool = False, consistency: bool = True, pull: str
             "wall_s": wall}
 
 
-def over_under_pair(seed: int, pull: str = "gap") -> bool:
+def over_under_pair(seed: int, pull: str = "normal") -> bool:
     """Whether the demonstrator acts alike on a corner folded over the cloth and the same corner
     tucked under it (`handfold.world.corner_flap`)."""
     from handfold.world import ClothWorld, SeeingDemonstrator, View, corner_flap
@@ -166,7 +166,7 @@ def main() -> None:
     parser.add_argument("--pairs", type=int, default=20, help="over/under look-alike pairs")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--oracle", action="store_true", help="also run the privileged planner from the same starts")
-    parser.add_argument("--pull", choices=["gap", "normal"], default="gap",
+    parser.add_argument("--pull", choices=["gap", "normal"], default="normal",
                         help="the seeing demonstrator's smoothing pull (SeeingSettings.pull)")
     args = parser.parse_args()
     if args.episodes < 1 or args.workers < 1 or args.pairs < 0:

@@ -24,10 +24,15 @@
 #
 # 1. builds the network: a fully-convolutional U-Net. The paper's code removed the skip connections
 #    (`skips=False`, kept as an option); on our data the U-Net *with* skips learned better at the same
-#    budget (validation error 1,209 vs 1,714 px^2 after 4,000 steps, width 8), so it is our default;
+#    budget (validation error 1,209 vs 1,714 px^2 after 4,000 steps, width 8), so it is our default.
+#    We add a **whole-view branch** at its bottleneck (`context`): features pooled over the whole
+#    image are added back at every pixel, because whether to keep smoothing or to fold is a judgement
+#    on the whole cloth, which a pixel's receptive field alone does not cover;
 # 2. trains it: Adam (the paper's lr 1e-4; the short CPU runs here use 1e-3), batch 16, BCE with
 #    logits against a Gaussian at the place, half of each batch a **negative** (a random pick with an
-#    all-zero target, so the network learns that most picks lead nowhere);
+#    all-zero target, so the network learns that most picks lead nowhere; half of those drawn along
+#    the cloth's outline, where the demonstrated picks lie), and each fold shown `fold_repeats`
+#    times per epoch: ten demonstrations hold 20 folds against about 90 smoothing pulls;
 # 3. plots the training loss and two validation figures on the validation episodes: the squared
 #    pixel error of the full pick-and-place choice, and how often the place given the demonstrated
 #    pick lands within 3 px of the demonstrated place (the best checkpoint is the one whose place
@@ -63,6 +68,9 @@ steps = 1500              # training steps of this notebook's run (the shipped c
 width = 8                 # channels of the first U-Net level (8, skips: as the shipped checkpoint)
 depth = 3
 skips = True              # the textbook U-Net; False is the paper's network
+context = True            # the whole-view branch at the bottleneck (as the shipped checkpoint)
+edge_negatives = 0.5      # share of negative picks drawn along the cloth's outline (as the shipped checkpoint)
+fold_repeats = 4          # times each fold sample appears per epoch (as the shipped checkpoint)
 lr = 1e-3
 validate_every = 500
 validation_samples = 8    # validation observations scored by the full choice at each validation (0: all)
@@ -98,7 +106,7 @@ print("dataset:", target, {s: len(data[s]["pick"]) for s in ("train", "validatio
 # size in and out. The model carries its `ModelConfig`, so a checkpoint rebuilds itself.
 
 # %%
-model_config = ModelConfig(architecture="picktoplace", width=width, depth=depth, skips=skips)
+model_config = ModelConfig(architecture="picktoplace", width=width, depth=depth, skips=skips, context=context)
 net = PickToPlace(model_config)
 x = torch.zeros(1, 1, 64, 64)
 print(model_config.to_dict())
@@ -112,7 +120,8 @@ print("parameters:", count_parameters(net), "| output:", tuple(net(x, x).shape))
 
 # %%
 config = TrainConfig(model=model_config, steps=steps, lr=lr, validate_every=validate_every,
-                     validation_samples=validation_samples, log_every=10, seed=seed, select_on=select_on)
+                     validation_samples=validation_samples, log_every=10, seed=seed, select_on=select_on,
+                     edge_negatives=edge_negatives, fold_repeats=fold_repeats)
 checkpoint = out / "03_picktoplace.pt"
 summary = train(data, checkpoint, config, resume=False)
 print({k: summary[k] for k in ("steps", "final_loss", "best_val_error", "seconds", "device")})

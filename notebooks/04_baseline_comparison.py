@@ -297,8 +297,8 @@ else:
 # %% [markdown]
 # The second table compares, action by action, the network's place with the place the demonstrator
 # meant for the same pick on the same cloth, by phase. The demonstrator's smoothing pulls take the
-# outline next to the largest gap of the square it fits to the cloth's mask out across that gap; the
-# folds lay a corner on the opposite one. Read the last column with it: a pick the network scores near 0 is one it treats as
+# outline next to the largest gap of the square it fits to the cloth's mask 8 cm straight out along
+# the outline's normal; the folds lay a corner on the opposite one. Read the last column with it: a pick the network scores near 0 is one it treats as
 # a negative (trained towards an empty place map), so the argmax of its map says little; the network
 # has learned neither that the pick is good nor where it goes.
 #
@@ -336,8 +336,8 @@ if "picktoplace" in checkpoints_used:
 # %% [markdown]
 # How to read it. Training rows show what the network fitted; validation rows, demonstrations it
 # never saw, show what it learned. The demonstrator's places follow from what the camera shows (a
-# fold lays a corner on the opposite one; a smoothing pull takes the outline across the gap next to
-# it), so they can be learned from the depth image; a place that generalises for folds but not for
+# fold lays a corner on the opposite one; a smoothing pull takes the outline 8 cm out along its
+# normal), so they can be learned from the depth image; a place that generalises for folds but not for
 # smoothing says that a few dozen pulls in ten demonstrations were too few to learn the pull from, or
 # that the pick's place depends on more of the image than the network takes in. A closed-loop
 # `human_pick` no better than PickToPlace says the same from the other side: even given the right
@@ -353,7 +353,9 @@ if "picktoplace" in checkpoints_used:
 # network at 4,000 steps) and the same five held-out validation demonstrations for every point. Each
 # network is then scored as in section 8 (the place given the demonstrated pick) and in closed loop
 # on the smooth task and on held-out crumpled starts. That is a training run and two evaluations per
-# point, about an hour and a half on two cores, so the course ships the result and plots it here:
+# point, about an hour and a half on two cores, so the course ships the result when it has one and
+# plots it here. It has none at the moment: the last curve was made with an earlier teacher and
+# training recipe, and was withdrawn when the course was retrained; run the benchmark to make it.
 
 # %%
 import json
@@ -372,15 +374,12 @@ else:
 
 
 # %% [markdown]
-# Read it with the training budget in mind: every point trained for the same 4,000 steps, so the
-# network with 40 demonstrations sees each of its actions a quarter as often as the one with 10. At
-# one budget the count alone moves little. The 10-demonstration network has stopped improving by
-# then (notebook 03's curve is flat from step 4,000 on), while the 40-demonstration one, trained three
-# times as long, keeps getting better on the held-out demonstrations (docs/design.md, section 6):
-# more demonstrations help once the training is long enough to use them. On the right, each fold
-# phase has five held-out actions, so its share moves in steps of 0.2; on the left, ten starts a
-# point give wide intervals, and networks trained alike on the same data can differ by several
-# successes.
+# Read it with the training budget in mind: every point trains for the same 4,000 steps, so the
+# network with 40 demonstrations sees each of its actions a quarter as often as the one with 10, and
+# more demonstrations can only help once the training is long enough to use them (docs/design.md,
+# section 6, measured this with the earlier teacher). On the right, each fold phase has five
+# held-out actions, so its share moves in steps of 0.2; on the left, ten starts a point give wide
+# intervals, and networks trained alike on the same data can differ by several successes.
 
 # %% [markdown]
 # ## 10. What the comparison shows

@@ -33,6 +33,7 @@ def test_every_point_trains_on_its_first_demonstrations_and_validates_on_the_shi
         bench.curve_episodes(14, extra)
 
 
+@pytest.mark.skipif(not CURVE.exists(), reason="no curve shipped: benchmarks/demonstrations.py makes it")
 def test_the_shipped_curve_ten_point_is_the_shipped_checkpoints_dataset():
     """The 10-demonstration point trains on exactly the dataset the shipped checkpoint was trained
     on (same content hash), so the curve and notebook 04's tables speak of the same data."""

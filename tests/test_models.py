@@ -28,6 +28,25 @@ def test_skips_change_the_network():
     assert sum(p.numel() for p in b.parameters()) > sum(p.numel() for p in a.parameters())
 
 
+@pytest.mark.parametrize("context", [False, True])
+def test_context_branch_lets_every_pixel_see_the_whole_view(context):
+    """Without the whole-view branch a depth-1 U-Net's output at one corner cannot depend on the
+    opposite corner (its receptive field is about 14 pixels); with it, it does."""
+    model = build_model(ModelConfig(width=4, depth=1, skips=True, context=context), seed=0).eval()
+    observation, pick = torch.rand(1, 1, 64, 64), torch.zeros(1, 1, 64, 64)
+    changed = observation.clone()
+    changed[..., :8, :8] += 5.0
+    with torch.no_grad():
+        far = (model(changed, pick) - model(observation, pick))[0, 0, 48:, 48:].abs().max().item()
+    assert (far > 1e-6) == context
+
+
+def test_configs_saved_before_the_context_branch_still_load():
+    config = ModelConfig(width=4, depth=2, skips=True)
+    legacy = {k: v for k, v in config.to_dict().items() if k != "context"}
+    assert ModelConfig.from_dict(legacy) == config and not config.context
+
+
 def test_wrong_input_shape_is_refused():
     with pytest.raises(ValueError, match="pick_map"):
         PickToPlace(ModelConfig(width=4, depth=2))(torch.rand(1, 1, 64, 64), torch.rand(1, 2, 64, 64))
@@ -45,7 +64,7 @@ def test_bad_configs_are_refused():
 
 
 def test_config_round_trips_through_json():
-    config = ModelConfig(width=6, depth=2, skips=True, sigma=2.5)
+    config = ModelConfig(width=6, depth=2, skips=True, sigma=2.5, context=True)
     assert ModelConfig.from_dict(json.loads(json.dumps(config.to_dict()))) == config
 
 

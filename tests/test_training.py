@@ -10,7 +10,7 @@ import torch
 
 from handfold.dataset import AugmentConfig, DatasetConfig, build_dataset, load_dataset
 from handfold.models import CheckpointError, ModelConfig, load_checkpoint
-from handfold.training import TrainConfig, run_paths, train
+from handfold.training import TrainConfig, _batch_indices, epoch_pool, fold_samples, run_paths, train
 
 EPISODES = Path(__file__).resolve().parents[1] / "data" / "episodes"
 TINY = TrainConfig(model=ModelConfig(width=4, depth=2), steps=12, validate_every=6, validation_samples=2,
@@ -115,6 +115,26 @@ def test_edge_negatives_reach_the_training_batches(tiny_dataset, tmp_path, monke
     assert made == [0.7]
     with pytest.raises(ValueError, match="edge_negatives"):
         TrainConfig.for_model(ModelConfig(architecture="pickplace"), edge_negatives=0.5)
+
+
+def test_fold_repeats_weight_each_epoch_towards_the_folds(tiny_dataset):
+    """A fold (an episode's last two steps) appears `fold_repeats` times per epoch, a pull once; with
+    1 the batches are the ones drawn before the option existed."""
+    arrays = tiny_dataset["train"]
+    folds = fold_samples(tiny_dataset)
+    steps = {i: e["steps"] for i, e in enumerate(tiny_dataset.manifest["episodes"])}
+    last_two = {(int(e), int(t)) for e, t in zip(arrays["action_episode"], arrays["action_step"]) if t >= steps[int(e)] - 2}
+    fold_actions = {(int(arrays["action_episode"][a]), int(arrays["action_step"][a])) for a in arrays["action"][folds]}
+    assert fold_actions == last_two and len(last_two) == 2 and 0 < folds.sum() < len(folds)
+    pool = epoch_pool(folds, 3)
+    seen = np.concatenate([_batch_indices(pool, 1, 0, step)[1] for step in range(len(pool))])
+    counts = np.bincount(seen, minlength=len(folds))
+    assert np.all(counts[folds] == 3) and np.all(counts[~folds] == 1)
+    assert np.array_equal(epoch_pool(folds, 1), np.arange(len(folds)))
+    assert _batch_indices(np.arange(40), 16, 3, 3)[1].tolist() == [36, 25, 23, 38, 22, 31, 3, 0, 32, 10, 28, 4, 5,
+                                                                    12, 2, 37]
+    with pytest.raises(ValueError, match="fold_repeats"):
+        TrainConfig(fold_repeats=0)
 
 
 def test_pickplace_baseline_trains_with_the_same_loop(tiny_dataset, tmp_path):

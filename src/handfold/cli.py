@@ -306,10 +306,13 @@ def _train(args: argparse.Namespace) -> int:
         return 2
     try:
         output_file(args.out, "the checkpoint")
-        model = ModelConfig(architecture=args.model, width=args.width, depth=args.depth, skips=args.skips)
+        model = ModelConfig(architecture=args.model, width=args.width, depth=args.depth, skips=args.skips,
+                            context=args.context)
         options = {} if args.negatives is None else {"negative_ratio": args.negatives}
         if args.edge_negatives:
             options["edge_negatives"] = args.edge_negatives
+        if args.fold_repeats != 1:
+            options["fold_repeats"] = args.fold_repeats
         config = TrainConfig.for_model(model, steps=args.steps, lr=args.lr, batch_size=args.batch_size,
                                        validate_every=args.validate_every,
                                        validation_samples=args.validation_samples, seed=args.seed,
@@ -498,6 +501,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--width", type=_COUNT, default=16, help="channels of the first U-Net level")
     p.add_argument("--depth", type=option(int, minimum=0, maximum=6), default=3, help="U-Net levels (halvings of the resolution)")
     p.add_argument("--skips", action="store_true", help="keep the U-Net skip connections (the paper removed them)")
+    p.add_argument("--context", action="store_true",
+                   help="add the whole-view branch at the U-Net's bottleneck (ModelConfig.context): "
+                        "every pixel's output sees how the whole cloth lies")
     p.add_argument("--lr", type=option(float, above=0), default=1e-4)
     p.add_argument("--batch-size", type=_COUNT, default=16)
     p.add_argument("--validate-every", type=_COUNT, default=500)
@@ -508,6 +514,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--edge-negatives", type=option(float, minimum=0, maximum=1), default=0.0,
                    help="share of the negative picks drawn along the cloth's outline, where demonstrated picks lie "
                         "(default 0: anywhere on the cloth, as the paper)")
+    p.add_argument("--fold-repeats", type=_COUNT, default=1,
+                   help="times each fold sample (an episode's last two steps) appears per epoch, against once for a "
+                        "smoothing pull (default 1, as the paper)")
     p.add_argument("--seed", type=_SEED, default=0)
     p.add_argument("--precision", default="float32", choices=["float32", "bfloat16"],
                    help="bfloat16: forward pass under bfloat16 autocast, ~1.5x faster on CPUs with AMX")

@@ -6,7 +6,10 @@
 Both share `UNet`: `depth` levels of two 3x3 conv + ReLU blocks, halving the resolution and doubling
 the channels (from `width`) at each level, then back up by bilinear upsampling. The paper's code
 removed the skip connections from its U-Net ("FCN"); `skips` keeps both variants: False is the
-paper's network, True the textbook U-Net.
+paper's network, True the textbook U-Net. `context` adds a whole-view branch at the bottleneck: its
+features averaged and maxed over the image, mixed by a 1x1 layer and added back at every position,
+so each pixel's output can depend on the whole cloth (is it smooth yet?) and not only on what its
+receptive field covers. Whether to keep smoothing or to fold is such a whole-cloth judgement.
 
 Each model carries its `ModelConfig`, so a checkpoint rebuilds itself: `save_checkpoint` writes
 {"state_dict", "config", ...extra} atomically, and `load_checkpoint` reads it back with
@@ -38,8 +41,9 @@ class ModelConfig:
     """What rebuilds a network: architecture name, body size, skips, image size and heatmap sigma.
 
     `width` = channels of the first level (64x64); `depth` = times the resolution is halved, so
-    `image_size` must be divisible by 2**depth. `sigma` (64x64 pixels) is the Gaussian of the pick
-    channel and targets the network was trained with; the policy must feed the same.
+    `image_size` must be divisible by 2**depth; `context` adds the whole-view branch (`UNet`).
+    `sigma` (64x64 pixels) is the Gaussian of the pick channel and targets the network was trained
+    with; the policy must feed the same.
     """
 
     architecture: str = "picktoplace"
@@ -48,6 +52,7 @@ class ModelConfig:
     skips: bool = False
     image_size: int = OBSERVATION_SIZE
     sigma: float = HEATMAP_SIGMA
+    context: bool = False
 
     def __post_init__(self) -> None:
         if self.architecture not in ARCHITECTURES:
@@ -90,16 +95,20 @@ class UNet(nn.Module):
     """Fully-convolutional encoder-decoder; output has the input's spatial size.
 
     With `skips`, each decoder level concatenates the encoder features of its resolution (U-Net);
-    without, the decoder sees only the upsampled features (the paper's network).
+    without, the decoder sees only the upsampled features (the paper's network). With `context`,
+    the bottleneck's features pooled over the whole image (mean and max) pass a 1x1 layer and are
+    added back at every position before decoding.
     """
 
     def __init__(self, in_channels: int, out_channels: int, width: int = 16, depth: int = 3,
-                 skips: bool = False) -> None:
+                 skips: bool = False, context: bool = False) -> None:
         super().__init__()
         self.skips = bool(skips)
         chans = [width * 2**k for k in range(depth + 1)]
         self.down = nn.ModuleList([_block(in_channels, chans[0])] +
                                   [_block(chans[k], chans[k + 1]) for k in range(depth)])
+        self.context = (nn.Sequential(nn.Conv2d(2 * chans[-1], chans[-1], 1), nn.ReLU(inplace=True))
+                        if context else None)
         self.up = nn.ModuleList([_block(chans[k + 1] + (chans[k] if skips else 0), chans[k])
                                  for k in reversed(range(depth))])
         self.head = nn.Conv2d(chans[0], out_channels, 1)
@@ -110,6 +119,9 @@ class UNet(nn.Module):
         for block in self.down[1:]:
             x = block(F.max_pool2d(x, 2))
             features.append(x)
+        if self.context is not None:
+            pooled = torch.cat([x.mean(dim=(2, 3), keepdim=True), x.amax(dim=(2, 3), keepdim=True)], dim=1)
+            x = x + self.context(pooled)
         for block, skip in zip(self.up, reversed(features[:-1])):
             x = F.interpolate(x, size=skip.shape[-2:], mode="bilinear", align_corners=False)
             x = block(torch.cat([x, skip], dim=1) if self.skips else x)
@@ -128,7 +140,8 @@ class _Model(nn.Module):
             raise ValueError(f"{type(self).__name__} needs architecture {self.architecture!r}, "
                              f"got a config for {config.architecture!r}")
         self.config = config
-        self.body = UNet(config.in_channels, config.out_channels, config.width, config.depth, config.skips)
+        self.body = UNet(config.in_channels, config.out_channels, config.width, config.depth, config.skips,
+                         config.context)
 
     def _check(self, x: torch.Tensor, name: str) -> None:
         s = self.config.image_size

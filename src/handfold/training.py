@@ -68,6 +68,10 @@ class TrainConfig:
     #: share of the negatives drawn from the band along the cloth's outline (`dataset.edge_band`), where
     #: every demonstrated pick lies; the rest anywhere on the cloth (the paper's)
     edge_negatives: float = 0.0
+    #: times each sample of a fold (an episode's last two steps) appears in a training epoch, against
+    #: once for a smoothing pull: ten demonstrations hold 20 folds against about 90 pulls, and the
+    #: policy must rank a fold's place map above every pull's on a smooth cloth
+    fold_repeats: int = 1
     validate_every: int = 500
     validation_stride: int = 2
     validation_samples: int = 32  # validation observations scored (evenly spaced); 0 = all
@@ -93,6 +97,8 @@ class TrainConfig:
             raise ValueError(f"negative_ratio must lie in [0, 1], got {self.negative_ratio}")
         if not 0.0 <= self.edge_negatives <= 1.0:
             raise ValueError(f"edge_negatives must lie in [0, 1], got {self.edge_negatives}")
+        if int(self.fold_repeats) < 1:
+            raise ValueError(f"fold_repeats must be >= 1, got {self.fold_repeats}")
         if self.select_on not in SELECTIONS:
             raise ValueError(f"select_on must be one of {SELECTIONS}, got {self.select_on!r}")
         if self.model.architecture == "pickplace" and self.select_on == "val_place_given_pick":
@@ -168,14 +174,31 @@ def pick_device(device: str | torch.device | None = None) -> torch.device:
     return chosen
 
 
-def _batch_indices(n: int, batch_size: int, seed: int, step: int) -> tuple[int, np.ndarray]:
-    """(epoch, sample indices) of training step `step`: a pure function of (seed, step)."""
+def fold_samples(stored: StoredDataset, split: str = "train") -> np.ndarray:
+    """Per sample of `split`, whether its action is a fold: one of its episode's last two tracked steps
+    (as `evaluation.diagnostics.action_phases` reads them)."""
+    arrays = stored[split]
+    steps = np.array([int(e["steps"]) for e in stored.manifest["episodes"]], dtype=np.int64)
+    action_fold = steps[np.asarray(arrays["action_episode"], np.int64)] - np.asarray(arrays["action_step"]) <= 2
+    return action_fold[np.asarray(arrays["action"], np.int64)]
+
+
+def epoch_pool(folds: np.ndarray, fold_repeats: int) -> np.ndarray:
+    """The sample indices one epoch draws from: every sample once, a fold's `fold_repeats` times."""
+    counts = np.where(folds, int(fold_repeats), 1)
+    return np.repeat(np.arange(len(folds)), counts)
+
+
+def _batch_indices(pool: np.ndarray, batch_size: int, seed: int, step: int) -> tuple[int, np.ndarray]:
+    """(epoch, sample indices) of training step `step`, from the epoch's `pool` of indices (`epoch_pool`):
+    a pure function of (seed, step)."""
+    n = len(pool)
     per_epoch = max(1, n // batch_size)
     epoch, k = divmod(step, per_epoch)
     order = np.random.default_rng([seed, epoch, 0x5EED]).permutation(n)
     if n < batch_size:  # a tiny dataset: repeat the permutation to fill one batch
         order = np.resize(order, batch_size)
-    return epoch, order[k * batch_size:(k + 1) * batch_size]
+    return epoch, pool[order[k * batch_size:(k + 1) * batch_size]]
 
 
 def _collate(dataset: PickPlaceDataset, indices: np.ndarray, device: torch.device) -> dict[str, torch.Tensor]:
@@ -321,6 +344,7 @@ def train(data: str | Path | StoredDataset, out: str | Path, config: TrainConfig
                                sigma=config.model.sigma, seed=config.seed, edge_negatives=config.edge_negatives)
     if len(dataset) == 0:
         raise ValueError(f"dataset {stored.path} has no training samples")
+    pool = epoch_pool(fold_samples(stored), config.fold_repeats)
     if abs(config.model.sigma - HEATMAP_SIGMA) > 1e-9:
         warnings.warn(f"training with sigma {config.model.sigma}, not HEATMAP_SIGMA {HEATMAP_SIGMA}: the policy "
                       f"will feed the checkpoint's own sigma", stacklevel=2)
@@ -355,7 +379,7 @@ def train(data: str | Path | StoredDataset, out: str | Path, config: TrainConfig
                   disable=not progress) as bar:
             while step < end:
                 model.train()
-                epoch, indices = _batch_indices(len(dataset), config.batch_size, config.seed, step)
+                epoch, indices = _batch_indices(pool, config.batch_size, config.seed, step)
                 dataset.set_epoch(epoch)
                 batch = _collate(dataset, indices, device)
                 with torch.autocast(device.type, dtype=torch.bfloat16, enabled=config.precision == "bfloat16"):

@@ -26,7 +26,9 @@ Each action of a dataset is put in a **phase** without ground truth, as a person
 video: the last two tracked steps of a demonstration are its folds (``fold1``, ``fold2``), the ones
 before smooth the cloth (``smooth``); the manifest keeps each episode's number of tracked steps, so
 a fold the dataset dropped (a place snapped too far) leaves the others' phases as they were. On the
-course's 134 actions this agrees with the synthetic recordings' own labels on all 134. Training
+course's 165 actions this agrees with the synthetic recordings' own labels on 163: episode_000's
+second fold was not tracked, so its first fold reads as the second and its last pull as the first
+(a fold the tracker misses shifts the phases; one it tracks and the dataset drops does not). Training
 actions show what the network fitted, validation actions (held-out demonstrations) what it
 generalises to; that split means so only for the dataset the checkpoint was trained on, so a
 dataset whose content hash is not the checkpoint's `data_sha256` is warned about.

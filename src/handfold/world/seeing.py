@@ -22,12 +22,12 @@ numbers are one `SeeingSettings`; its planning is two planners that `SeeingDemon
 - **Smoothing** (`SmoothingPlanner`), until the visible coverage reaches
   `SeeingSettings.smooth_coverage`: the largest gap of the square not covered by cloth says where
   to pull, at the outline point nearest the gap's deepest point. With `SeeingSettings.pull`
-  "gap" (the default, which made the shipped recordings) the pull carries that edge across the gap
-  to its deepest point and `SeeingSettings.overshoot` beyond; with "normal" it carries it
+  "normal" (the default, which made the shipped recordings) the pull carries that edge
   `SeeingSettings.pull_length` straight out along the outline's outward normal there, so where a
-  pull ends follows from the pick and the outline beside it, which a learner sees (a pull to the
-  gap's far side depends on the square kept in mind; docs/design.md, section 6). The pick sits
-  just inside the outline, where the paper's rule grasps every layer.
+  pull ends follows from the pick and the outline beside it, which a learner sees; with "gap" it
+  carries it across the gap to its deepest point and `SeeingSettings.overshoot` beyond, an end
+  that depends on the square kept in mind and that a network learns far worse (docs/design.md,
+  section 6). The pick sits just inside the outline, where the paper's rule grasps every layer.
 - **Folding** (`FoldingPlanner`): the cloth's corners are the points of the mask reaching farthest
   out along the square's diagonals; the first fold lays a corner (drawn at random) on the opposite
   one. The second fold finds the triangle on the view (its smallest enclosing triangle), takes the
@@ -86,7 +86,7 @@ class SeeingSettings:
     pick_inset: float = 0.003
     """How far inside the outline a pull picks: on the cloth for sure, and within the paper's edge
     distance, so the fingers take every layer there (a wide grasp)."""
-    pull: str = "gap"
+    pull: str = "normal"
     """Where a smoothing pull ends: "gap" (across the gap to its deepest point and `overshoot` beyond)
     or "normal" (`pull_length` out along the outline's outward normal at the pick)."""
     overshoot: float = 0.02
