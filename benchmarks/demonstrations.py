@@ -10,11 +10,12 @@ PickToPlace improve with more demonstrations? Every point of the curve is the wh
 1. **Record** the extra demonstrations the shipped 15 lack: `max(counts) - 10` more, with the seeing
    demonstrator, from crumpled seeds `--seed` on (default 100-129; no recording, evaluation, tuning
    run or benchmark of the project uses them), into `WORK/extra/extra_SEED` (already complete ones
-   are kept, so an interrupted run resumes).
+   are kept, so an interrupted run resumes; a recording does not say which `SeeingSettings` made
+   it, so delete `WORK` after the demonstrator changes, or old demonstrations are reused).
 2. **Track** each with MediaPipe, as `handfold track` does (`WORK/episodes/extra_SEED.json`).
 3. **Build** one dataset per count: the training episodes are the first `count` of the shipped
    training episodes (episode_000-009) followed by the extra ones; the validation split is always
-   the shipped validation episodes (episode_010-014), so every point is scored on the same 48
+   the shipped validation episodes (episode_010-014), so every point is scored on the same 57
    held-out actions.
 4. **Train** PickToPlace with one recipe for every count (the shipped recipe at `--steps` steps),
    one thread each, two at a time.
@@ -23,7 +24,7 @@ PickToPlace improve with more demonstrations? Every point of the curve is the wh
    crumpled task (`--heldout-runs` seeds no demonstration used).
 
 Writes the curve (JSON, no pickle) to `--json` and prints it as the last line of stdout. Notebook 04
-plots the shipped copy. On a 2-core CPU with the defaults: recording the 30 extra demonstrations
+plots `data/evaluations/demonstrations.json` when it is there. On a 2-core CPU with the defaults: recording the 30 extra demonstrations
 took 12 min, tracking them 8 min, and the datasets, trainings and evaluations 63 min (the
 `seconds` the JSON records; it counts only what that run did, not what it found done already).
 Networks trained alike on one machine are bit-identical; on another, float rounding makes them

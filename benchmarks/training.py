@@ -29,6 +29,7 @@ def main() -> None:
     parser.add_argument("--width", type=int, default=4)
     parser.add_argument("--depth", type=int, default=3)
     parser.add_argument("--skips", action="store_true")
+    parser.add_argument("--context", action="store_true", help="the whole-view branch (as the shipped networks)")
     parser.add_argument("--device", help="cpu or cuda (default: cuda when present)")
     parser.add_argument("--precision", default="float32", choices=["float32", "bfloat16"])
     args = parser.parse_args()
@@ -49,7 +50,7 @@ def main() -> None:
             build_dataset([episodes / "episode_000.json", episodes / "episode_001.json"], Path(work) / "ds",
                           config, progress=False)
             stored = load_dataset(Path(work) / "ds")
-        model = ModelConfig(width=args.width, depth=args.depth, skips=args.skips)
+        model = ModelConfig(width=args.width, depth=args.depth, skips=args.skips, context=args.context)
         total = args.warmup + args.steps
         config = TrainConfig(model=model, steps=total + 1, validate_every=10**9, log_every=10**9,
                              precision=args.precision)

@@ -135,6 +135,25 @@ def test_fold_repeats_weight_each_epoch_towards_the_folds(tiny_dataset):
                                                                     12, 2, 37]
     with pytest.raises(ValueError, match="fold_repeats"):
         TrainConfig(fold_repeats=0)
+    with pytest.raises(ValueError, match="fold_repeats"):
+        TrainConfig(fold_repeats=1.5)
+
+
+def test_fold_repeats_reach_the_training_batches(tiny_dataset, tmp_path, monkeypatch):
+    """train() draws its batches from the pool the config's fold_repeats makes."""
+    import handfold.training as training
+
+    pools = []
+    original = training._batch_indices
+
+    def recorded(pool, *args):
+        pools.append(len(pool))
+        return original(pool, *args)
+
+    monkeypatch.setattr(training, "_batch_indices", recorded)
+    train(tiny_dataset, tmp_path / "folds.pt", replace(TINY, steps=2, fold_repeats=3), device="cpu", progress=False)
+    folds = fold_samples(tiny_dataset)
+    assert pools == [len(folds) + 2 * int(folds.sum())] * 2
 
 
 def test_pickplace_baseline_trains_with_the_same_loop(tiny_dataset, tmp_path):
@@ -158,9 +177,13 @@ def test_cli_train_runs_and_reports_bad_input(tiny_dataset, tmp_path, capsys):
                  "--out", str(tmp_path / "x.pt")]) == 2
     assert "without negatives" in capsys.readouterr().err
     args = ["train", "--data", str(tiny_dataset.path), "--steps", "3", "--width", "4", "--depth", "2",
-            "--validate-every", "3", "--validation-samples", "1", "--device", "cpu", "--out", str(tmp_path / "p.pt")]
+            "--validate-every", "3", "--validation-samples", "1", "--device", "cpu", "--out", str(tmp_path / "p.pt"),
+            "--context", "--fold-repeats", "2"]
     assert main(args) == 0
-    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["steps"] == 3
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert summary["steps"] == 3
+    saved = TrainConfig.from_dict(load_checkpoint(tmp_path / "p.pt")[1]["train_config"])
+    assert saved.model.context and saved.fold_repeats == 2
 
 
 def test_place_given_pick_selection_scores_every_validation_sample(tiny_dataset, tmp_path):

@@ -63,6 +63,8 @@ class ModelConfig:
             raise ValueError(f"image_size {self.image_size} is not divisible by 2**depth = {2 ** int(self.depth)}")
         if not float(self.sigma) > 0:
             raise ValueError(f"sigma must be positive, got {self.sigma}")
+        if not isinstance(self.context, bool):
+            raise ValueError(f"context must be True or False, got {self.context!r}")
 
     @property
     def in_channels(self) -> int:

@@ -70,7 +70,9 @@ class TrainConfig:
     edge_negatives: float = 0.0
     #: times each sample of a fold (an episode's last two steps) appears in a training epoch, against
     #: once for a smoothing pull: ten demonstrations hold 20 folds against about 90 pulls, and the
-    #: policy must rank a fold's place map above every pull's on a smooth cloth
+    #: policy must rank a fold's place map above every pull's on a smooth cloth. The copies are
+    #: alike within an epoch (a sample's negative draw is seeded by epoch and index), so they weigh
+    #: the folds up without adding variety; augmentation already gives each fold 20 views
     fold_repeats: int = 1
     validate_every: int = 500
     validation_stride: int = 2
@@ -97,8 +99,8 @@ class TrainConfig:
             raise ValueError(f"negative_ratio must lie in [0, 1], got {self.negative_ratio}")
         if not 0.0 <= self.edge_negatives <= 1.0:
             raise ValueError(f"edge_negatives must lie in [0, 1], got {self.edge_negatives}")
-        if int(self.fold_repeats) < 1:
-            raise ValueError(f"fold_repeats must be >= 1, got {self.fold_repeats}")
+        if int(self.fold_repeats) != self.fold_repeats or self.fold_repeats < 1:
+            raise ValueError(f"fold_repeats must be a whole number >= 1, got {self.fold_repeats}")
         if self.select_on not in SELECTIONS:
             raise ValueError(f"select_on must be one of {SELECTIONS}, got {self.select_on!r}")
         if self.model.architecture == "pickplace" and self.select_on == "val_place_given_pick":
