@@ -311,9 +311,8 @@ def _train(args: argparse.Namespace) -> int:
         options = {} if args.negatives is None else {"negative_ratio": args.negatives}
         if args.edge_negatives:
             options["edge_negatives"] = args.edge_negatives
-        if args.fold_repeats != 1:
-            options["fold_repeats"] = args.fold_repeats
         config = TrainConfig.for_model(model, steps=args.steps, lr=args.lr, batch_size=args.batch_size,
+                                       fold_repeats=args.fold_repeats,
                                        validate_every=args.validate_every,
                                        validation_samples=args.validation_samples, seed=args.seed,
                                        precision=args.precision, select_on=args.select_on, **options)

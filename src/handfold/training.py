@@ -178,10 +178,13 @@ def pick_device(device: str | torch.device | None = None) -> torch.device:
 
 def fold_samples(stored: StoredDataset, split: str = "train") -> np.ndarray:
     """Per sample of `split`, whether its action is a fold: one of its episode's last two tracked steps
-    (as `evaluation.diagnostics.action_phases` reads them)."""
+    (`evaluation.diagnostics.action_phases`)."""
+    from .evaluation.diagnostics import action_phases
+
     arrays = stored[split]
-    steps = np.array([int(e["steps"]) for e in stored.manifest["episodes"]], dtype=np.int64)
-    action_fold = steps[np.asarray(arrays["action_episode"], np.int64)] - np.asarray(arrays["action_step"]) <= 2
+    episodes = stored.manifest["episodes"]
+    phases = action_phases(arrays["action_step"], [episodes[int(e)]["steps"] for e in arrays["action_episode"]])
+    action_fold = np.array([phase != "smooth" for phase in phases], dtype=bool)
     return action_fold[np.asarray(arrays["action"], np.int64)]
 
 
