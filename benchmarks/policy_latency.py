@@ -3,16 +3,20 @@
     python benchmarks/policy_latency.py [--checkpoint data/checkpoints/picktoplace.pt] [--repeats 5]
                                         [--batch-size 32] [--threads N] [--device cpu]
                                         [--dataset DIR] [--agreement-samples 200]
+                                        [--search coarse-to-fine|neighbourhood]
 
-Timing: the flat cloth of the cloth world (~1,300 mask pixels of 64x64). `decision_s_median` is the
-default `PickToPlacePolicy.decide` (coarse-to-fine search, batched, channels_last, inference_mode);
+Timing: the flat cloth of the cloth world (~1,300 mask pixels of 64x64). `decision_s_median` is
+`PickToPlacePolicy.decide` with `--search` (by default the policy's default, the coarse-to-fine
+search; batched, channels_last, inference_mode);
 `exhaustive_s_median` the batched exhaustive search over every mask pixel; `naive_s_median` the
 straightforward evaluation, one pick at a time through the whole network (`naive_decide`).
 `speedup` = naive / decision.
 
 Agreement: the fraction of validation observations (of `--dataset`, by default a dataset built
 from data/episodes into a temporary folder, augmented x5 so that rotated, scaled and mirrored cloths
-count too) where the coarse-to-fine search chooses the same pick and place as the exhaustive one;
+count too) where the search chooses the same pick and place as its exact version, which scores
+every pick (`NeighbourhoodSearch(exhaustive=True)` for the neighbourhood search, `ExhaustiveSearch`
+for the coarse-to-fine one);
 `exhaustive_naive_agreement` checks the exhaustive search against one-at-a-time evaluation on the
 flat and a crumpled cloth. Without the checkpoint, a randomly initialised network is used.
 `--threads` sets torch's thread count (1 is far faster when another process shares the cores).
@@ -46,11 +50,13 @@ def main() -> None:
     parser.add_argument("--device", help="cpu or cuda (default: cuda when present)")
     parser.add_argument("--dataset", help="dataset folder whose validation split measures agreement")
     parser.add_argument("--agreement-samples", type=int, default=200)
+    parser.add_argument("--search", default="coarse-to-fine", choices=("coarse-to-fine", "neighbourhood"))
+    parser.add_argument("--radius", type=int, default=2, help="neighbourhood search: window radius (pixels)")
     parser.add_argument("--screen", default="auto", choices=("auto", "float32", "bfloat16"),
                         help="precision the coarse-to-fine search screens picks in (auto: bfloat16 on "
                              "CPUs with native bfloat16 units; float32 verifies the best either way)")
-    parser.add_argument("--verify-top", type=int, default=16)
-    parser.add_argument("--refine-top", type=int, default=32)
+    parser.add_argument("--verify-top", type=int, default=16, help="coarse-to-fine search")
+    parser.add_argument("--refine-top", type=int, help="picks refined around (default 8 neighbourhood, 32 coarse-to-fine)")
     parser.add_argument("--edge-band", type=int, default=2)
     args = parser.parse_args()
 
@@ -59,7 +65,8 @@ def main() -> None:
 
     from handfold.dataset import observe_frame
     from handfold.models import ModelConfig, build_model, count_parameters, load_checkpoint
-    from handfold.policy import CoarseToFineSearch, ExhaustiveSearch, PickToPlacePolicy, naive_decide
+    from handfold.policy import (CoarseToFineSearch, ExhaustiveSearch, NeighbourhoodSearch, PickToPlacePolicy,
+                                 naive_decide)
     from handfold.training import pick_device
     from handfold.world import ClothWorld, crumpled
 
@@ -76,8 +83,16 @@ def main() -> None:
     flat = observe_frame(world.render(noise=False), world.camera)
     world.set_state(crumpled(world, 1))
     observations = [flat, observe_frame(world.render(noise=False), world.camera)]
-    search = CoarseToFineSearch(refine_top=args.refine_top, screen=args.screen, verify_top=args.verify_top,
-                                edge_band=args.edge_band)
+    if args.search == "neighbourhood":
+        search = NeighbourhoodSearch(args.radius, refine_top=args.refine_top or 8, edge_band=args.edge_band)
+        exact_search = NeighbourhoodSearch(args.radius, exhaustive=True)
+        settings = {"radius": search.radius, "refine_top": search.refine_top, "edge_band": search.edge_band}
+    else:
+        search = CoarseToFineSearch(refine_top=args.refine_top or 32, screen=args.screen, verify_top=args.verify_top,
+                                    edge_band=args.edge_band)
+        exact_search = ExhaustiveSearch()
+        settings = {"screen": search.precision(device), "verify_top": search.verify_top,
+                    "refine_top": search.refine_top, "edge_band": search.edge_band}
     policy = PickToPlacePolicy(model, search, batch_size=args.batch_size)
 
     def timed(fn, repeats):
@@ -93,7 +108,7 @@ def main() -> None:
     policy.decide(flat)  # warm-up
     decision_s, fast = timed(lambda: policy.decide(flat), args.repeats)
     exhaustive_s, _ = timed(lambda: policy.decide(flat, search=ExhaustiveSearch()), args.repeats)
-    _log(f"policy: {decision_s:.3f} s per decision (coarse-to-fine, {int(np.isfinite(fast.pick_scores).sum())} "
+    _log(f"policy: {decision_s:.3f} s per decision ({search.name}, {int(np.isfinite(fast.pick_scores).sum())} "
          f"picks scored), {exhaustive_s:.3f} s exhaustive, on {int(flat.mask.sum())} mask pixels")
     exact_agree, naive_s = [], None
     for k, obs in enumerate(observations):
@@ -103,11 +118,9 @@ def main() -> None:
         exact_agree.append(bool(np.array_equal(exact.pick, naive.pick) and np.array_equal(exact.place, naive.place)))
         _log(f"observation {k}: naive {seconds:.2f} s, exhaustive gives the same pick and place: {exact_agree[-1]}")
 
-    agree, scored_share = _agreement(policy, args.dataset, args.agreement_samples)
+    agree, scored_share = _agreement(policy, exact_search, args.dataset, args.agreement_samples)
     print(json.dumps({
-        "mask_pixels": int(flat.mask.sum()), "decision_s_median": decision_s, "search": search.name,
-        "screen": search.precision(device), "verify_top": search.verify_top, "refine_top": search.refine_top,
-        "edge_band": search.edge_band,
+        "mask_pixels": int(flat.mask.sum()), "decision_s_median": decision_s, "search": search.name, **settings,
         "exhaustive_s_median": exhaustive_s, "naive_s_median": naive_s,
         "naive": "one pick at a time through the whole network",
         "speedup": naive_s / decision_s, "agreement": float(np.mean(agree)), "agreement_observations": len(agree),
@@ -119,16 +132,15 @@ def main() -> None:
     }))
 
 
-def _agreement(policy, dataset: str | None, samples: int):
-    """Per validation observation: same pick and place as the exhaustive search? and the share of
-    mask pixels the coarse-to-fine search scored."""
+def _agreement(policy, exact_search, dataset: str | None, samples: int):
+    """Per validation observation: the same pick and place as `exact_search`? and the share of mask
+    pixels the policy's search scored."""
     import tempfile
     from dataclasses import replace
 
     import numpy as np
 
     from handfold.dataset import AugmentConfig, DatasetConfig, build_dataset, load_dataset
-    from handfold.policy import ExhaustiveSearch
 
     with tempfile.TemporaryDirectory() as tmp:
         if dataset is None:
@@ -143,7 +155,7 @@ def _agreement(policy, dataset: str | None, samples: int):
         for k, i in enumerate(index):
             obs, mask = val["observation"][i].astype(np.float32), val["mask"][i]
             fast = policy.decide(obs, mask)
-            exact = policy.decide(obs, mask, search=ExhaustiveSearch())
+            exact = policy.decide(obs, mask, search=exact_search)
             agree.append(bool(np.array_equal(fast.pick, exact.pick) and np.array_equal(fast.place, exact.place)))
             share.append(float(np.isfinite(fast.pick_scores).sum() / mask.sum()))
             if (k + 1) % 25 == 0:

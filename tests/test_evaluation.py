@@ -164,6 +164,34 @@ def test_every_method_has_a_place_in_the_pools_order():
 
 
 # ------------------------------------------------------------ bad inputs
+def test_the_pick_rule_reaches_the_policy_and_the_json(tmp_path, capsys):
+    """On the first smooth start the shipped network's best single pick and its best neighbourhood
+    of picks differ (docs/design.md, section 8): a rule that did not reach the policy would give
+    one pick twice."""
+    from handfold.cli import main
+    from handfold.policy import PICK_RULES
+
+    picks = {}
+    for rule in ("exhaustive", "neighbourhood"):
+        out = tmp_path / f"{rule}.json"
+        assert main(["evaluate", "--method", "picktoplace", "--task", "smooth", "--runs", "1", "--steps", "1",
+                     "--workers", "1", "--pick-rule", rule, "--json", str(out)]) == 0
+        doc = json.loads(out.read_text())
+        assert doc["pick_rule"] == rule and load_evaluation(out).pick_rule == rule
+        picks[rule] = tuple(doc["records"][0]["steps"][1]["action"]["pick_px"])
+    assert picks["exhaustive"] != picks["neighbourhood"]
+    default = evaluate("picktoplace", "smooth", runs=1, steps=1, workers=1, progress=False)
+    assert default.pick_rule == "coarse-to-fine" and tuple(default.records[0].steps[1].action["pick_px"]) == picks["exhaustive"]
+    assert evaluate("random", "smooth", runs=1, steps=1, workers=1, progress=False).pick_rule is None
+    from handfold.cli import build_parser
+
+    for rule in PICK_RULES:  # the CLI offers every rule the policy knows
+        assert build_parser().parse_args(["evaluate", "--method", "picktoplace", "--pick-rule", rule]).pick_rule == rule
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["evaluate", "--method", "picktoplace", "--pick-rule", "best"])
+    capsys.readouterr()
+
+
 def test_bad_inputs_raise_clear_errors(tmp_path):
     with pytest.raises(ValueError, match="unknown method 'nope'"):
         evaluate("nope", "full", runs=1)
@@ -183,6 +211,14 @@ def test_bad_inputs_raise_clear_errors(tmp_path):
         episode_specs("random", "full", runs=0)
     with pytest.raises(ValueError, match="workers"):
         run_episodes([], workers=0)
+    with pytest.raises(ValueError, match="pick rule must be one of"):
+        EpisodeSpec("picktoplace", "smooth", pick_rule="best")
+    with pytest.raises(ValueError, match="method 'random' has none"):
+        EpisodeSpec("random", "smooth", pick_rule="neighbourhood")
+    with pytest.raises(ValueError, match="method 'pickplace' has none"):
+        evaluate("pickplace", "smooth", runs=1, pick_rule="neighbourhood")
+    with pytest.raises(ValueError, match="pick rule must be one of"):
+        evaluate_protocol(["random"], ["smooth"], runs=1, pick_rule="best")
 
 
 # ------------------------------------------------ success counts, tables

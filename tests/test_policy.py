@@ -7,8 +7,8 @@ import pytest
 import torch
 
 from handfold.models import ModelConfig, PickPlace, build_model, load_checkpoint
-from handfold.policy import (CoarseToFineSearch, ExhaustiveSearch, PickPlacePolicy, PickToPlacePolicy, candidate_picks,
-                             make_policy, naive_decide)
+from handfold.policy import (CoarseToFineSearch, ExhaustiveSearch, NeighbourhoodSearch, PickPlacePolicy, PickToPlacePolicy,
+                             candidate_picks, make_policy, naive_decide, neighbourhood_mean)
 
 
 def _random_model(seed, skips=False):
@@ -142,6 +142,83 @@ def test_coarse_to_fine_finds_the_peak_of_a_smooth_score():
         d = PickToPlacePolicy(model, CoarseToFineSearch(refine_top=1, screen=screen)).decide(mask.astype(np.float32), mask)
         assert tuple(d.pick) == (37, 22) and tuple(d.place) == (10, 10)
         assert np.isfinite(d.pick_scores).sum() < 0.45 * mask.sum()
+
+
+class _SpikeAndPlateau(torch.nn.Module):
+    """Place logits whose peak (at pixel (10, 10)) depends on the pick: 3 for the lone pick (20, 20),
+    1 for picks within 3 px of (40, 30), -4 elsewhere."""
+
+    def __init__(self):
+        super().__init__()
+        self.unused = torch.nn.Parameter(torch.zeros(1))
+
+    def forward(self, x):
+        grid = torch.arange(64.0)
+        weight = x[:, 1].flatten(1)
+        cx = torch.round((weight * grid.repeat(64)).sum(1) / weight.sum(1))
+        cy = torch.round((weight * grid.repeat_interleave(64)).sum(1) / weight.sum(1))
+        peak = torch.full_like(cx, -4.0)
+        peak[((cx - 40).abs() <= 3) & ((cy - 30).abs() <= 3)] = 1.0
+        peak[(cx == 20) & (cy == 20)] = 3.0
+        out = torch.full((x.shape[0], 1, 64, 64), -1e3)
+        out[:, 0, 10, 10] = peak
+        return out
+
+
+def test_neighbourhood_search_prefers_a_region_to_a_lone_spike():
+    model = build_model(ModelConfig(width=2, depth=1), seed=0).eval()
+    model.body = _SpikeAndPlateau()
+    mask = np.zeros((64, 64), bool)
+    mask[10:50, 12:52] = True
+    depth = mask.astype(np.float32)
+    assert tuple(PickToPlacePolicy(model, ExhaustiveSearch()).decide(depth, mask).pick) == (20, 20)
+    exact = PickToPlacePolicy(model, NeighbourhoodSearch(2, exhaustive=True)).decide(depth, mask)
+    assert tuple(exact.pick) == (39, 29) and tuple(exact.place) == (10, 10)  # first full window in the plateau
+    fast = PickToPlacePolicy(model, NeighbourhoodSearch()).decide(depth, mask)  # scores under half the picks
+    x, y = fast.pick
+    assert 39 <= x <= 41 and 29 <= y <= 31 and tuple(fast.place) == (10, 10)
+    window = mask[y - 2:y + 3, x - 2:x + 3]
+    assert np.isfinite(fast.pick_scores[y - 2:y + 3, x - 2:x + 3][window]).all()  # its rank is exact
+    assert np.isfinite(fast.pick_scores).sum() < 0.5 * mask.sum()
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_neighbourhood_search_of_radius_zero_is_the_exhaustive_search(seed):
+    model, depth, mask, exact = _box_problem(seed)
+    d = PickToPlacePolicy(model, NeighbourhoodSearch(0, exhaustive=True)).decide(depth, mask)
+    assert np.array_equal(d.pick, exact.pick) and np.array_equal(d.place, exact.place)
+    np.testing.assert_allclose(d.pick_scores, exact.pick_scores, rtol=1e-6)
+
+
+def test_neighbourhood_mean_averages_the_scored_mask_pixels_of_each_window():
+    mask = np.zeros((5, 5), bool)
+    mask[1:4, 1:4] = True
+    scores = np.full((5, 5), np.nan)
+    scores[1:4, 1:4] = np.arange(9.0).reshape(3, 3)
+    scores[3, 3] = np.nan  # on the mask but not scored: absent from every mean
+    out = neighbourhood_mean(scores, mask, 1)
+    assert out[2, 2] == pytest.approx(np.mean(np.arange(8.0)))
+    assert out[1, 1] == pytest.approx(np.mean([0, 1, 3, 4]))
+    assert out[3, 3] == pytest.approx(np.mean([4, 5, 7]))  # its own score missing, its neighbours' count
+    assert np.isneginf(out[0, 0]) and np.isneginf(out[4, 2])  # off the mask
+    np.testing.assert_array_equal(neighbourhood_mean(scores, mask, 0)[1:4, 1:4][:2], scores[1:3, 1:4])
+    for bad in (-1, 1.5, True):
+        with pytest.raises(ValueError, match="radius"):
+            neighbourhood_mean(scores, mask, bad)
+    with pytest.raises(ValueError, match="radius"):
+        NeighbourhoodSearch(-1)
+    with pytest.raises(ValueError, match="refine_top"):
+        NeighbourhoodSearch(refine_top=0)
+
+
+def test_pick_rules_name_their_searches():
+    from handfold.policy import DEFAULT_PICK_RULE, PICK_RULES, pick_search
+
+    assert [type(pick_search(r)) for r in PICK_RULES] == [CoarseToFineSearch, NeighbourhoodSearch, ExhaustiveSearch]
+    model = _random_model(0)
+    assert type(PickToPlacePolicy(model).search) is type(pick_search(DEFAULT_PICK_RULE)) is CoarseToFineSearch
+    with pytest.raises(ValueError, match="pick rule must be one of"):
+        pick_search("best")
 
 
 def test_stride_subsamples_candidates():

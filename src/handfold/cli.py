@@ -338,7 +338,8 @@ def _evaluate(args: argparse.Namespace) -> int:
         return _refuse("evaluate", err)
     try:
         evaluation = evaluate(args.method, args.task, runs=args.runs, configurations=args.configurations,
-                              steps=args.steps, seed=args.seed, checkpoint=args.checkpoint, workers=args.workers)
+                              steps=args.steps, seed=args.seed, checkpoint=args.checkpoint, workers=args.workers,
+                              pick_rule=args.pick_rule)
     except (CheckpointError, ValueError, OSError) as err:
         print(f"handfold evaluate: {err}", file=sys.stderr)
         return 2
@@ -538,6 +539,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--checkpoint", help="learned methods: checkpoint file (default data/checkpoints/ARCHITECTURE.pt: "
                    "picktoplace.pt for picktoplace and human_pick, pickplace.pt for pickplace)")
     p.add_argument("--workers", type=_COUNT, help="episodes run in parallel processes (default: one per core)")
+    p.add_argument("--pick-rule", choices=["coarse-to-fine", "neighbourhood", "exhaustive"],
+                   help="picktoplace: the best pick found coarse-to-fine (the default), the pick whose 5x5 "
+                        "neighbourhood scores best, or every pick scored and the best taken")
     p.add_argument("--json", help="write the evaluation (summary and every episode's record) to this file")
     p.set_defaults(func=_evaluate)
     p = sub.add_parser("ablate", help="build, train and evaluate ablations of the shipped PickToPlace")

@@ -11,9 +11,11 @@ by `policy_action` alone). The evaluation and the robot loop run any `Policy` th
   place. Which picks it scores is a search strategy plugged into it: `ExhaustiveSearch` is the
   reference ("score every pick, take the best"; the paper's code scored every 2nd mask pixel,
   `stride` 2), `CoarseToFineSearch` (the default) scores fewer picks and may screen them in
-  bfloat16, and returns a float32-exact local maximum. `benchmarks/policy_latency.py` measures
-  how fast each is and how often they agree; `naive_decide` (one pick at a time through the
-  whole network) is what both are checked against.
+  bfloat16, and returns a float32-exact local maximum. `NeighbourhoodSearch` takes the pick whose
+  neighbourhood scores best instead of the best single pick (measured against it in
+  docs/design.md, section 8). `benchmarks/policy_latency.py` measures how fast each is and how
+  often it agrees with its exhaustive version; `naive_decide` (one pick at a time through the
+  whole network) is what the batched scoring is checked against.
 - `PickPlacePolicy` is the baseline: one pass gives a pick map and a place map, read
   independently.
 - `RandomPolicy` is the floor: a random pick on the cloth, a random place in the workspace.
@@ -256,6 +258,107 @@ class ExhaustiveSearch:
         return _decision(picks, best, chosen, k, scorer.size)
 
 
+def neighbourhood_mean(scores: np.ndarray, mask: np.ndarray, radius: int) -> np.ndarray:
+    """Each mask pixel's mean score over the scored mask pixels within `radius` of it (a
+    (2r+1)-square window; unscored pixels are NaN in `scores` and count as absent); -inf off the
+    mask and where no pixel of the window is scored."""
+    if isinstance(radius, bool) or not (isinstance(radius, (int, np.integer)) and radius >= 0):
+        raise ValueError(f"radius must be a whole number >= 0, got {radius!r}")
+    mask = np.asarray(mask, dtype=bool)
+    scores = np.asarray(scores, dtype=np.float64)
+    if scores.shape != mask.shape:
+        raise ValueError(f"scores and mask must have one shape, got {scores.shape} and {mask.shape}")
+    present = mask & np.isfinite(scores)
+    r, (h, w) = int(radius), mask.shape
+    value = np.pad(np.where(present, scores, 0.0), r)
+    weight = np.pad(present.astype(np.float64), r)
+    total, count = np.zeros(mask.shape), np.zeros(mask.shape)
+    for dy in range(2 * r + 1):
+        for dx in range(2 * r + 1):
+            total += value[dy:dy + h, dx:dx + w]
+            count += weight[dy:dy + h, dx:dx + w]
+    out = np.full(mask.shape, -np.inf)
+    usable = mask & (count > 0)
+    out[usable] = total[usable] / count[usable]
+    return out
+
+
+@dataclass(frozen=True)
+class NeighbourhoodSearch:
+    """Take the pick whose neighbourhood scores best, not the best single pick.
+
+    A pick's rank is the mean of the place-map peaks (probabilities) of the mask pixels within
+    `radius` pixels of it (a (2r+1)-square window), so a pick that scores high among low
+    neighbours (a lone spike) no longer beats a region that scores high throughout. The place is
+    the argmax of the chosen pick's own place map.
+
+    With `exhaustive` it scores every pick. Otherwise it scores the stride-2 grid and the pixels
+    within `edge_band` of the outline (as `CoarseToFineSearch`), then every pick in the windows of
+    the `refine_top` best-ranked picks, then, while the best-ranked pick's window holds an unscored
+    pick, that window: the pick it returns has its whole window scored, so its rank is exact. With
+    `radius` 0 and `exhaustive` it is `ExhaustiveSearch`.
+    """
+
+    radius: int = 2
+    exhaustive: bool = False
+    refine_top: int = 8
+    edge_band: int = 2
+    name: ClassVar[str] = "neighbourhood"
+
+    def __post_init__(self) -> None:
+        for field in ("radius", "refine_top", "edge_band"):
+            value = getattr(self, field)
+            least = 0 if field == "radius" else 1
+            if isinstance(value, bool) or not (isinstance(value, (int, np.integer)) and value >= least):
+                raise ValueError(f"{field} must be a whole number >= {least}, got {value!r}")
+
+    def __call__(self, scorer: PickScorer, mask: np.ndarray) -> Decision:
+        picks = candidate_picks(mask)  # row-major, as the exhaustive search, so ties break alike
+        index = np.full(mask.shape, -1, np.int64)
+        index[picks[:, 1], picks[:, 0]] = np.arange(len(picks))
+        logits = torch.full((len(picks),), -torch.inf)
+        scored = np.zeros(len(picks), bool)
+        peaks = np.full(mask.shape, np.nan)
+        r = int(self.radius)
+
+        def score(rows: np.ndarray) -> None:
+            todo = np.unique(rows[~scored[rows]])
+            if len(todo):
+                top, _, _ = scorer.score(picks[todo])
+                logits[todo] = top.cpu()
+                scored[todo] = True
+                # probabilities in float64: distinct logits stay distinct (no ties from rounding)
+                peaks[picks[todo, 1], picks[todo, 0]] = torch.sigmoid(top.double()).cpu().numpy()
+
+        def window(rows: np.ndarray) -> np.ndarray:
+            offsets = np.array([(dx, dy) for dy in range(-r, r + 1) for dx in range(-r, r + 1)])
+            xy = (picks[rows][:, None, :] + offsets[None]).reshape(-1, 2)
+            inside = (xy >= 0).all(axis=1) & (xy < np.array(mask.shape[::-1])).all(axis=1)
+            found = index[xy[inside, 1], xy[inside, 0]]
+            return found[found >= 0]
+
+        def ranking() -> np.ndarray:
+            ranks = neighbourhood_mean(peaks, mask, r)[picks[:, 1], picks[:, 0]]
+            return np.argsort(-ranks, kind="stable")  # ties: row-major order
+
+        if self.exhaustive:
+            score(np.arange(len(picks)))
+        else:
+            coarse = candidate_picks(mask, 2)
+            edge = np.argwhere(mask_edge(mask, self.edge_band))[:, ::-1]
+            score(np.concatenate([index[coarse[:, 1], coarse[:, 0]], index[edge[:, 1], edge[:, 0]]]))
+            score(window(ranking()[:self.refine_top]))
+            while True:
+                around = window(ranking()[:1])
+                if scored[around].all():
+                    break
+                score(around)
+        k = int(ranking()[0])
+        _, _, chosen = scorer.score(picks[[k]])
+        rows = np.nonzero(scored)[0]
+        return _decision(picks[rows], logits[rows], chosen, int(np.searchsorted(rows, k)), scorer.size)
+
+
 SCREENS = ("auto", "float32", "bfloat16")
 
 
@@ -369,11 +472,12 @@ class _Scores:
 class PickToPlacePolicy:
     """PickToPlace's policy: the best-scoring pick on the cloth and the argmax of its place map.
 
-    `search` is the strategy that chooses which picks to score (`CoarseToFineSearch()` by default,
-    `ExhaustiveSearch()` for the reference). `batch_size` picks go through the network at once;
-    `channels_last` (default) halves the CPU time. Small batches beat large ones on a 2-core CPU
-    (the activations stay in cache; docs/design.md, section 8); on a GPU, pass a larger batch. The
-    device is the model's.
+    `search` is the strategy that chooses which picks to score and which to take
+    (`CoarseToFineSearch()` by default, `ExhaustiveSearch()` for the reference,
+    `NeighbourhoodSearch()` for the best neighbourhood of picks).
+    `batch_size` picks go through the network at once; `channels_last` (default) halves the CPU
+    time. Small batches beat large ones on a 2-core CPU (the activations stay in cache;
+    docs/design.md, section 8); on a GPU, pass a larger batch. The device is the model's.
     """
 
     def __init__(self, model: PickToPlace, search: PickSearch | None = None, batch_size: int = 32,
@@ -385,7 +489,7 @@ class PickToPlacePolicy:
         if search is not None and not callable(search):
             raise TypeError(f"search must be a search strategy such as ExhaustiveSearch(), got {search!r}")
         self.model = model.eval()
-        self.search: PickSearch = CoarseToFineSearch() if search is None else search
+        self.search: PickSearch = pick_search(DEFAULT_PICK_RULE) if search is None else search
         self.batch_size = int(batch_size)
         self.channels_last = bool(channels_last)
         self.device = next(model.parameters()).device
@@ -503,6 +607,21 @@ class RandomPolicy:
     def act(self, frame: "Frame", camera: CameraModel) -> PolicyAction:
         """Observe a camera `Frame` through `camera`, decide, and map the action (`policy_action`)."""
         return act_on_frame(self, frame, camera)
+
+
+#: The pick rules by name (`pick_search`): what `handfold evaluate --pick-rule` chooses from.
+PICK_RULES = ("coarse-to-fine", "neighbourhood", "exhaustive")
+#: The rule a `PickToPlacePolicy` picks by unless it is given a search.
+DEFAULT_PICK_RULE = "coarse-to-fine"
+
+
+def pick_search(rule: str) -> PickSearch:
+    """The search strategy of a PickToPlace pick rule named in `PICK_RULES`, with its defaults."""
+    searches = {"coarse-to-fine": CoarseToFineSearch, "neighbourhood": NeighbourhoodSearch,
+                "exhaustive": ExhaustiveSearch}
+    if rule not in searches:
+        raise ValueError(f"pick rule must be one of {', '.join(PICK_RULES)}, got {rule!r}")
+    return searches[rule]()
 
 
 def make_policy(model: PickToPlace | PickPlace, search: PickSearch | None = None) -> Policy:

@@ -82,15 +82,19 @@ def resolve_checkpoint(method: str, checkpoint: str | Path | None = None) -> str
     return str(path)
 
 
-def load_policy(method: str, checkpoint: str | Path):
-    """The `handfold.policy` policy of a learned method, from its checkpoint (on the CPU)."""
+def load_policy(method: str, checkpoint: str | Path, pick_rule: str | None = None):
+    """The `handfold.policy` policy of a learned method, from its checkpoint (on the CPU); a
+    PickToPlace network picks by `pick_rule` (one of `handfold.policy.PICK_RULES`; default the
+    policy's own, coarse-to-fine)."""
     from ..models import load_checkpoint
-    from ..policy import make_policy
+    from ..policy import make_policy, pick_search
 
     if check_method(method) not in LEARNED_METHODS:
         raise ValueError(f"method {method!r} is not a learned policy; learned methods: {', '.join(LEARNED_METHODS)}")
     model, _ = load_checkpoint(checkpoint, LEARNED_METHODS[method])
-    return make_policy(model)
+    if pick_rule is not None and LEARNED_METHODS[method] != "picktoplace":
+        raise ValueError(f"method {method!r} reads its pick off a pick map: it has no pick rule to choose")
+    return make_policy(model, None if pick_rule is None else pick_search(pick_rule))
 
 
 def _on_table(world: ClothWorld, xy: np.ndarray) -> tuple[np.ndarray, bool]:
@@ -216,8 +220,10 @@ class HumanPickActor:
         return record
 
 
-def make_actor(method: str, world: ClothWorld, seed: int, max_actions: int, checkpoint: str | None = None) -> Actor:
-    """The actor of `method` for one episode on `world` (seeded; `checkpoint` for learned methods)."""
+def make_actor(method: str, world: ClothWorld, seed: int, max_actions: int, checkpoint: str | None = None,
+               pick_rule: str | None = None) -> Actor:
+    """The actor of `method` for one episode on `world` (seeded; `checkpoint` for learned methods,
+    `pick_rule` for picktoplace: see `load_policy`)."""
     check_method(method)
     if method == "human":
         return HumanActor(world, seed, max_actions)
@@ -231,4 +237,4 @@ def make_actor(method: str, world: ClothWorld, seed: int, max_actions: int, chec
         raise ValueError(f"method {method!r} needs a checkpoint (see resolve_checkpoint)")
     if method == "human_pick":
         return HumanPickActor(world, seed, max_actions, load_policy(method, checkpoint))
-    return PolicyActor(load_policy(method, checkpoint))
+    return PolicyActor(load_policy(method, checkpoint, pick_rule))

@@ -111,7 +111,8 @@ class EpisodeSpec:
     """What one episode runs: method, task, initial configuration and run, its length and seed.
 
     `checkpoint` is the learned method's checkpoint file (see `resolve_checkpoint`); `keep_images`
-    keeps RGB snapshots of the initial and the best-IoU state (not saved to JSON).
+    keeps RGB snapshots of the initial and the best-IoU state (not saved to JSON); `pick_rule`
+    (picktoplace only) names the policy's pick rule (`handfold.policy.PICK_RULES`; None: its default).
     """
 
     method: str
@@ -122,9 +123,17 @@ class EpisodeSpec:
     seed: int = 0
     checkpoint: str | None = None
     keep_images: bool = False
+    pick_rule: str | None = None
 
     def __post_init__(self) -> None:
         check_method(self.method)
+        if self.pick_rule is not None:
+            from ..policy import PICK_RULES
+
+            if self.method != "picktoplace":
+                raise ValueError(f"a pick rule is PickToPlace's; method {self.method!r} has none")
+            if self.pick_rule not in PICK_RULES:
+                raise ValueError(f"pick rule must be one of {', '.join(PICK_RULES)}, got {self.pick_rule!r}")
         if self.configuration not in task_configurations(self.task):
             raise ValueError(f"task {self.task!r} has configurations {list(task_configurations(self.task))}, "
                              f"got {self.configuration!r}")
@@ -234,7 +243,7 @@ def run_episode(spec: EpisodeSpec) -> EpisodeRecord:
     seed = spec.episode_seed
     world = ClothWorld(seed=seed)
     world.set_state(initial_state(world, spec.task, spec.configuration, spec.run))
-    actor = make_actor(spec.method, world, seed, spec.steps, spec.checkpoint)
+    actor = make_actor(spec.method, world, seed, spec.steps, spec.checkpoint, spec.pick_rule)
     steps: list[StepRecord] = []
     images: dict[str, np.ndarray] = {}
 
@@ -371,6 +380,7 @@ class Evaluation:
     checkpoint: str | None = None
     checkpoint_sha256: str | None = None
     pool_wall_s: float = 0.0  # wall time of the pool of workers that ran these (and other) episodes
+    pick_rule: str | None = None  # PickToPlace's pick rule (None for other methods)
 
     @property
     def label(self) -> str:
@@ -410,7 +420,7 @@ class Evaluation:
         return {"format": FORMAT, "version": VERSION, "task": self.task, "method": self.method,
                 "label": self.label, "runs": self.runs, "configurations": list(self.configurations),
                 "steps": self.steps, "seed": self.seed, "checkpoint": self.checkpoint,
-                "checkpoint_sha256": self.checkpoint_sha256, **summarize(self.records),
+                "checkpoint_sha256": self.checkpoint_sha256, "pick_rule": self.pick_rule, **summarize(self.records),
                 "per_configuration": self.per_configuration(), "records": [r.to_dict() for r in self.records],
                 "timing": {"pool_wall_s": self.pool_wall_s, "episode_wall_s": [r.wall_s for r in self.records]}}
 
@@ -423,21 +433,22 @@ class Evaluation:
             r.wall_s = float(wall)
         return Evaluation(data["method"], data["task"], records, int(data["runs"]), tuple(data["configurations"]),
                           int(data["steps"]), int(data["seed"]), data.get("checkpoint"),
-                          data.get("checkpoint_sha256"), float(data.get("timing", {}).get("pool_wall_s", 0.0)))
+                          data.get("checkpoint_sha256"), float(data.get("timing", {}).get("pool_wall_s", 0.0)),
+                          data.get("pick_rule"))
 
 
 def episode_specs(method: str, task: str, runs: int = DEFAULT_RUNS, configurations: Sequence[int] | None = None,
                   steps: int = DEFAULT_STEPS, seed: int = 0, checkpoint: str | None = None,
-                  keep_images: bool = False) -> list[EpisodeSpec]:
+                  keep_images: bool = False, pick_rule: str | None = None) -> list[EpisodeSpec]:
     """The episodes of one method on one task: every configuration (default: all of the task's) x
-    `runs` runs."""
+    `runs` runs (`pick_rule`: see `EpisodeSpec`)."""
     check_method(method)
     configurations = task_configurations(task) if configurations is None else tuple(configurations)
     if not configurations:
         raise ValueError("configurations must name at least one initial configuration")
     if not (isinstance(runs, (int, np.integer)) and runs >= 1):
         raise ValueError(f"runs must be an integer >= 1, got {runs!r}")
-    return [EpisodeSpec(method, task, int(c), r, steps, seed, checkpoint, keep_images)
+    return [EpisodeSpec(method, task, int(c), r, steps, seed, checkpoint, keep_images, pick_rule)
             for c in configurations for r in range(runs)]
 
 
@@ -445,7 +456,8 @@ def evaluate_protocol(methods: Sequence[str] = PAPER_METHODS, tasks: Sequence[st
                       runs: int | Mapping[str, int] = DEFAULT_RUNS,
                       configurations: Sequence[int] | None = None, steps: int = DEFAULT_STEPS, seed: int = 0,
                       checkpoints: dict[str, str | Path] | None = None, workers: int | None = None,
-                      progress: bool = True, keep_images: bool = False) -> dict[str, dict[str, Evaluation]]:
+                      progress: bool = True, keep_images: bool = False,
+                      pick_rule: str | None = None) -> dict[str, dict[str, Evaluation]]:
     """Every method on every task, all episodes in one pool of workers; task -> method -> Evaluation.
 
     `methods` default to the paper's (`PAPER_METHODS`); the diagnostic ``human_pick`` is run when named.
@@ -454,10 +466,16 @@ def evaluate_protocol(methods: Sequence[str] = PAPER_METHODS, tasks: Sequence[st
     (the smooth and held-out tasks have a single configuration, so they need more runs for the same
     interval). `configurations` restricts the full task's configurations (the others have only 0);
     `checkpoints` maps learned methods to checkpoint files (default: the shipped ones in
-    data/checkpoints/). Checkpoints are checked before any episode starts.
+    data/checkpoints/). Checkpoints are checked before any episode starts. `pick_rule` is
+    PickToPlace's (`handfold.policy.PICK_RULES`; None: the policy's default); other methods ignore it.
     """
     methods = [check_method(m) for m in methods]
     tasks = [check_task(t) for t in tasks]
+    if pick_rule is not None:
+        from ..policy import PICK_RULES
+
+        if pick_rule not in PICK_RULES:
+            raise ValueError(f"pick rule must be one of {', '.join(PICK_RULES)}, got {pick_rule!r}")
     if not methods or not tasks:
         raise ValueError("give at least one method and one task")
     if isinstance(runs, Mapping):
@@ -480,7 +498,8 @@ def evaluate_protocol(methods: Sequence[str] = PAPER_METHODS, tasks: Sequence[st
         if configurations is not None and task == "full":
             configs = tuple(configurations)
         for method in methods:
-            specs = episode_specs(method, task, runs_of[task], configs, steps, seed, absolute[method], keep_images)
+            rule = pick_rule if method == "picktoplace" else None
+            specs = episode_specs(method, task, runs_of[task], configs, steps, seed, absolute[method], keep_images, rule)
             plan.append((task, method, configs, specs))
     started = time.perf_counter()
     records = run_episodes([s for *_, specs in plan for s in specs], workers, progress)
@@ -491,21 +510,36 @@ def evaluate_protocol(methods: Sequence[str] = PAPER_METHODS, tasks: Sequence[st
         mine = records[position:position + len(specs)]
         position += len(specs)
         out[task][method] = Evaluation(method, task, mine, runs_of[task], configs, steps, seed, resolved[method],
-                                       _sha256(resolved[method]) if resolved[method] else None, wall)
+                                       _sha256(resolved[method]) if resolved[method] else None, wall,
+                                       _pick_rule(method, pick_rule))
     return out
 
 
 def evaluate(method: str, task: str, runs: int = DEFAULT_RUNS, configurations: Sequence[int] | None = None,
              steps: int = DEFAULT_STEPS, seed: int = 0, checkpoint: str | Path | None = None,
-             workers: int | None = None, progress: bool = True, keep_images: bool = False) -> Evaluation:
-    """One method on one task (see `evaluate_protocol`)."""
+             workers: int | None = None, progress: bool = True, keep_images: bool = False,
+             pick_rule: str | None = None) -> Evaluation:
+    """One method on one task (see `evaluate_protocol`; a `pick_rule` needs method picktoplace)."""
+    if pick_rule is not None and method != "picktoplace":
+        raise ValueError(f"a pick rule is PickToPlace's; method {method!r} has none")
     check_task(task)
     if configurations is not None and task != "full" and tuple(configurations) != (0,):
         raise ValueError(f"the {task} task has the single configuration 0, got {list(configurations)}")
     checkpoints = {method: checkpoint} if checkpoint is not None else None
     result = evaluate_protocol([method], [task], runs, configurations, steps, seed, checkpoints, workers,
-                               progress, keep_images)
+                               progress, keep_images, pick_rule)
     return result[task][method]
+
+
+def _pick_rule(method: str, rule: str | None) -> str | None:
+    """The pick rule an evaluation of `method` ran with, by name (PickToPlace's only)."""
+    if method != "picktoplace":
+        return None
+    if rule is None:
+        from ..policy import DEFAULT_PICK_RULE
+
+        return DEFAULT_PICK_RULE
+    return rule
 
 
 def save_evaluation(path: str | Path, evaluation: Evaluation) -> Path:
