@@ -132,7 +132,7 @@ for d in labels.dropped:
 # %% [markdown]
 # ## 3. Augmentation x20
 #
-# Fifteen demonstrations give 165 usable tracked actions (170 demonstrated): far too few for a network. Each action becomes
+# Fifteen demonstrations give 168 usable tracked actions (170 demonstrated): far too few for a network. Each action becomes
 # `augment_factor` samples (the original and random draws of): a rotation (0-360 degrees), flips, a
 # scale (0.8-1.2), a depth scale (0.8-1.2: a thicker or thinner cloth) and Gaussian noise on the cloth's
 # height (sigma 0.01 = 0.5 mm). One affine matrix moves the image, the mask *and* the pick and place,

@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from handfold.tracking import (Episode, HandTrack, PinchEvent, TrackerConfig, TrackingError, TrackingWarning,
-                               bridge_gaps, detect_pinches, extract_episode, merge_short_releases,
-                               pinch_point, select_hand,
+from handfold.tracking import (HAND_SIZE_MEMORY, Episode, HandTrack, PinchEvent, TrackerConfig, TrackingError,
+                               TrackingWarning, bridge_gaps, detect_pinches, extract_episode, hand_size,
+                               merge_short_releases, pinch_point, plausible_hands, select_hand,
                                still_runs, track_hands, track_recording)
 
 RECORDINGS = Path(__file__).resolve().parents[1] / "data" / "recordings"
@@ -158,6 +158,37 @@ def test_real_recording_matches_ground_truth():
     first, second = episode.steps
     assert first.observation_after == first.after_interval[1] - 1 - TrackerConfig().observation_margin
     assert first.observation_after == second.observation_before
+
+
+def test_a_hand_far_smaller_than_the_followed_one_is_ignored():
+    real, small = (hand(0.1), 0.9), (hand(0.1, at=(0.0, 0.0)) * 0.3, 0.9)  # sizes 50 and 15 px
+    assert hand_size(real[0]) == pytest.approx(50.0) and hand_size(small[0]) == pytest.approx(15.0)
+    history = [50.0] * (HAND_SIZE_MEMORY // 10)
+    assert plausible_hands([small, real], history, 0.5) == [real]
+    assert plausible_hands([small], history, 0.5) == []
+    assert plausible_hands([small, real], history[:-1], 0.5) == [small, real]  # too little history yet
+    assert plausible_hands([small, real], history, 0.0) == [small, real]  # the test switched off
+    with pytest.raises(ValueError, match="min_hand_scale"):
+        TrackerConfig(min_hand_scale=1.0)
+
+
+@pytest.mark.skipif(not (RECORDINGS / "episode_001").exists(), reason="shipped recordings missing")
+def test_a_false_small_hand_between_two_pulls_does_not_join_them():
+    """episode_001: with no hand in view after its third pull, MediaPipe "tracks" a hand a third of
+    the real one's size on the cloth, tips together; read as a hand, it made the third and fourth
+    pulls one grasp (frames 166-245)."""
+    from handfold.recording import load_ground_truth
+
+    path = RECORDINGS / "episode_001"
+    truth = load_ground_truth(path)["actions"][2:4]  # a test may read the ground truth; the tracker never does
+    with pytest.warns(TrackingWarning, match="under 50% of the followed hand's size"):
+        episode, _ = track_recording(path, max_frames=truth[1]["observation_after"][1])
+    grasps = [(s.grasp_frame, s.release_frame) for s in episode.steps]
+    assert len(grasps) == 4
+    for (close, open_), t in zip(grasps[2:], truth):
+        assert abs(close - t["pinch_close_frame"]) <= 3 and abs(open_ - t["pinch_open_frame"]) <= 3
+    joined = track_recording(path, replace(TrackerConfig(), min_hand_scale=0.0), max_frames=260)[0]
+    assert [(s.grasp_frame, s.release_frame) for s in joined.steps][2] == (166, 245)  # the defect, test off
 
 
 @pytest.mark.skipif(not (RECORDINGS / "episode_000").exists(), reason="shipped recordings missing")

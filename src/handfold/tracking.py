@@ -97,6 +97,13 @@ class TrackerConfig:
 
     The values are measured (docs/design.md, section 2): MediaPipe's readings of the shipped
     recordings' pinches and of rendered gesture clips (`handfold.synthetic.gestures`).
+
+    `min_hand_scale`: a detected hand smaller (wrist to middle knuckle) than this share of the
+    median size of the hand followed over the last `HAND_SIZE_MEMORY` frames is not a hand: with no
+    hand in view MediaPipe can keep "tracking" a hand a third of the real one's size on the cloth,
+    its thumb and index tips together, which reads as a grasp that swallows the next real one
+    (docs/design.md, section 2). Until `HAND_SIZE_MEMORY` // 10 frames have a hand, none is ignored;
+    0 ignores none.
     """
 
     input_width: int = 320
@@ -124,6 +131,7 @@ class TrackerConfig:
     index_fold_min: float = 0.85
     index_reach_max: float = 0.85
     others_min: float = 1.15
+    min_hand_scale: float = 0.5
 
     def __post_init__(self) -> None:
         if self.mode not in ("normalized", "pixels"):
@@ -141,6 +149,8 @@ class TrackerConfig:
             raise ValueError(f"min_seen is a share of frames in [0, 1], got {self.min_seen}")
         if not (0.0 < self.index_fold_min and 0.0 < self.index_reach_max and 0.0 < self.others_min):
             raise ValueError("the posture thresholds (index_fold_min, index_reach_max, others_min) must be positive")
+        if not 0.0 <= self.min_hand_scale < 1.0:
+            raise ValueError(f"min_hand_scale is a share of the followed hand's size in [0, 1), got {self.min_hand_scale}")
 
     @property
     def thresholds(self) -> tuple[float, float]:
@@ -238,6 +248,24 @@ def select_hand(candidates: list[np.ndarray], previous: np.ndarray | None, confi
 
 #: Frames a tracker may read ahead of the slower one before the oldest reading is taken in.
 READ_AHEAD = 8
+#: Frames with a hand whose median hand size `TrackerConfig.min_hand_scale` compares a detection with.
+HAND_SIZE_MEMORY = 300
+
+
+def hand_size(landmarks: np.ndarray) -> float:
+    """A hand's size in pixels: wrist to middle-finger knuckle."""
+    lm = np.asarray(landmarks, dtype=np.float64)
+    return float(np.linalg.norm(lm[WRIST] - lm[MIDDLE_MCP]))
+
+
+def plausible_hands(candidates: list, sizes: Sequence[float], scale: float) -> list:
+    """The candidates (landmarks first, as `_hands_seen` gives them) at least `scale` times the
+    median of `sizes` (the followed hand's recent sizes); all of them while `sizes` holds fewer
+    than `HAND_SIZE_MEMORY` // 10 or `scale` is 0."""
+    if scale <= 0 or len(sizes) < HAND_SIZE_MEMORY // 10:
+        return list(candidates)
+    least = scale * float(np.median(sizes))
+    return [c for c in candidates if hand_size(c[0]) >= least]
 
 
 def mediapipe_input_size(image_size: tuple[int, int], config: TrackerConfig) -> tuple[int, int]:
@@ -276,7 +304,8 @@ def track_hands(frames: Iterable[np.ndarray], config: TrackerConfig | None = Non
     config = config or TrackerConfig()
     input_size = None
     landmarks, detected, hands_n, scores, motion = [], [], [], [], []
-    state: dict = {"prev_lm": None, "had_hand": False, "two_hands": 0}
+    state: dict = {"prev_lm": None, "had_hand": False, "two_hands": 0, "too_small": 0}
+    sizes: deque = deque(maxlen=HAND_SIZE_MEMORY)  # the followed hand's recent sizes (pixels)
     size = None
     pending: deque = deque()  # (plain reading, mirrored reading or None) of the frames in flight, in order
 
@@ -289,6 +318,8 @@ def track_hands(frames: Iterable[np.ndarray], config: TrackerConfig | None = Non
     def record(lm: np.ndarray | None, n: int = 0, score: float = math.nan) -> None:
         state["had_hand"] = lm is not None
         state["prev_lm"] = lm if lm is not None else state["prev_lm"]
+        if lm is not None:
+            sizes.append(hand_size(lm))
         landmarks.append(lm if lm is not None else np.full((21, 2), np.nan))
         detected.append(lm is not None)
         hands_n.append(n)
@@ -300,6 +331,10 @@ def track_hands(frames: Iterable[np.ndarray], config: TrackerConfig | None = Non
         h, w = size
         seen = _hands_seen(plain.result(), w, h, mirrored=False)
         seen_mirrored = [] if flipped is None else _hands_seen(flipped.result(), w, h, mirrored=True)
+        found = len(seen) + len(seen_mirrored)
+        seen = plausible_hands(seen, sizes, config.min_hand_scale)
+        seen_mirrored = plausible_hands(seen_mirrored, sizes, config.min_hand_scale)
+        state["too_small"] += found > 0 and not (seen or seen_mirrored)
         if not seen:
             seen, seen_mirrored = seen_mirrored, []
         if not seen:
@@ -342,6 +377,10 @@ def track_hands(frames: Iterable[np.ndarray], config: TrackerConfig | None = Non
             take_oldest()
     if size is None:
         raise TrackingError("the video has no frames")
+    if state["too_small"]:
+        warnings.warn(f"{state['too_small']} frames showed only a hand under {config.min_hand_scale:.0%} of the "
+                      "followed hand's size (a false detection); they count as frames without a hand",
+                      TrackingWarning, stacklevel=2)
     if state["two_hands"]:
         warnings.warn(f"two hands were in view in {state['two_hands']} frames; following the one that pinches "
                       "(nearest the previously tracked hand)", TrackingWarning, stacklevel=2)
