@@ -84,12 +84,13 @@ def main() -> None:
     world.set_state(crumpled(world, 1))
     observations = [flat, observe_frame(world.render(noise=False), world.camera)]
     if args.search == "neighbourhood":
-        search = NeighbourhoodSearch(args.radius, refine_top=args.refine_top or 8, edge_band=args.edge_band)
+        search = NeighbourhoodSearch(args.radius, refine_top=8 if args.refine_top is None else args.refine_top,
+                                     edge_band=args.edge_band)
         exact_search = NeighbourhoodSearch(args.radius, exhaustive=True)
         settings = {"radius": search.radius, "refine_top": search.refine_top, "edge_band": search.edge_band}
     else:
-        search = CoarseToFineSearch(refine_top=args.refine_top or 32, screen=args.screen, verify_top=args.verify_top,
-                                    edge_band=args.edge_band)
+        search = CoarseToFineSearch(refine_top=32 if args.refine_top is None else args.refine_top, screen=args.screen,
+                                    verify_top=args.verify_top, edge_band=args.edge_band)
         exact_search = ExhaustiveSearch()
         settings = {"screen": search.precision(device), "verify_top": search.verify_top,
                     "refine_top": search.refine_top, "edge_band": search.edge_band}

@@ -163,11 +163,10 @@ def test_every_method_has_a_place_in_the_pools_order():
     assert sorted(SLOWEST_FIRST) == sorted(METHODS)
 
 
-# ------------------------------------------------------------ bad inputs
 def test_the_pick_rule_reaches_the_policy_and_the_json(tmp_path, capsys):
     """On the first smooth start the shipped network's best single pick and its best neighbourhood
     of picks differ (docs/design.md, section 8): a rule that did not reach the policy would give
-    one pick twice."""
+    one pick twice. (A fact of the shipped checkpoint: a retrained one may need another start.)"""
     from handfold.cli import main
     from handfold.policy import PICK_RULES
 
@@ -192,6 +191,7 @@ def test_the_pick_rule_reaches_the_policy_and_the_json(tmp_path, capsys):
     capsys.readouterr()
 
 
+# ------------------------------------------------------------ bad inputs
 def test_bad_inputs_raise_clear_errors(tmp_path):
     with pytest.raises(ValueError, match="unknown method 'nope'"):
         evaluate("nope", "full", runs=1)

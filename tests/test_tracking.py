@@ -164,10 +164,13 @@ def test_a_hand_far_smaller_than_the_followed_one_is_ignored():
     real, small = (hand(0.1), 0.9), (hand(0.1, at=(0.0, 0.0)) * 0.3, 0.9)  # sizes 50 and 15 px
     assert hand_size(real[0]) == pytest.approx(50.0) and hand_size(small[0]) == pytest.approx(15.0)
     history = [50.0] * (HAND_SIZE_MEMORY // 10)
-    assert plausible_hands([small, real], history, 0.5) == [real]
-    assert plausible_hands([small], history, 0.5) == []
-    assert plausible_hands([small, real], history[:-1], 0.5) == [small, real]  # too little history yet
-    assert plausible_hands([small, real], history, 0.0) == [small, real]  # the test switched off
+    def kept(*args):
+        return [next(i for i, c in enumerate((small, real)) if c is k) for k in plausible_hands(*args)]
+
+    assert kept([small, real], history, 0.5) == [1]
+    assert kept([small], history, 0.5) == []
+    assert kept([small, real], history[:-1], 0.5) == [0, 1]  # too little history yet
+    assert kept([small, real], history, 0.0) == [0, 1]  # the test switched off
     with pytest.raises(ValueError, match="min_hand_scale"):
         TrackerConfig(min_hand_scale=1.0)
 

@@ -345,7 +345,7 @@ def _evaluate(args: argparse.Namespace) -> int:
         return 2
     summary = evaluation.to_dict()
     rc = _save_or_keep("evaluate", args.json, lambda path: save_evaluation(path, evaluation), summary) if args.json else 0
-    print(json.dumps({k: summary[k] for k in ("task", "method", "episodes", "successes", "success_rate",
+    print(json.dumps({k: summary[k] for k in ("task", "method", "pick_rule", "episodes", "successes", "success_rate",
                                                "success_interval_95", "iou_mean", "isc_mean")}))
     return rc
 

@@ -296,7 +296,8 @@ class NeighbourhoodSearch:
     within `edge_band` of the outline (as `CoarseToFineSearch`), then every pick in the windows of
     the `refine_top` best-ranked picks, then, while the best-ranked pick's window holds an unscored
     pick, that window: the pick it returns has its whole window scored, so its rank is exact. With
-    `radius` 0 and `exhaustive` it is `ExhaustiveSearch`.
+    `radius` 0 and `exhaustive` it is `ExhaustiveSearch` (for logits below about 36); with `radius` 0
+    alone it is the best pick of the grid and the band, without refinement.
     """
 
     radius: int = 2
@@ -327,7 +328,7 @@ class NeighbourhoodSearch:
                 top, _, _ = scorer.score(picks[todo])
                 logits[todo] = top.cpu()
                 scored[todo] = True
-                # probabilities in float64: distinct logits stay distinct (no ties from rounding)
+                # probabilities in float64: distinct logits below about 36 stay distinct (above, they round to 1)
                 peaks[picks[todo, 1], picks[todo, 0]] = torch.sigmoid(top.double()).cpu().numpy()
 
         def window(rows: np.ndarray) -> np.ndarray:

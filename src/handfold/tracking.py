@@ -99,7 +99,7 @@ class TrackerConfig:
     recordings' pinches and of rendered gesture clips (`handfold.synthetic.gestures`).
 
     `min_hand_scale`: a detected hand smaller (wrist to middle knuckle) than this share of the
-    median size of the hand followed over the last `HAND_SIZE_MEMORY` frames is not a hand: with no
+    median size of the hand followed in the last `HAND_SIZE_MEMORY` frames that had one is not a hand: with no
     hand in view MediaPipe can keep "tracking" a hand a third of the real one's size on the cloth,
     its thumb and index tips together, which reads as a grasp that swallows the next real one
     (docs/design.md, section 2). Until `HAND_SIZE_MEMORY` // 10 frames have a hand, none is ignored;
@@ -165,8 +165,8 @@ class HandTrack:
     """What MediaPipe saw, per frame: landmarks in the video's pixels (NaN where no hand)."""
 
     landmarks: np.ndarray  # (T, 21, 2) u, v in video pixels
-    detected: np.ndarray  # (T,) bool: MediaPipe returned a hand (before bridging)
-    hands: np.ndarray  # (T,) int: how many hands MediaPipe returned
+    detected: np.ndarray  # (T,) bool: MediaPipe returned a plausible hand (`min_hand_scale`; before bridging)
+    hands: np.ndarray  # (T,) int: how many plausible hands MediaPipe returned
     score: np.ndarray  # (T,) handedness confidence of the tracked hand (NaN where none)
     motion: np.ndarray  # (T,) largest block-mean grey-level change from the previous frame
     image_size: tuple[int, int]  # (height, width) of the video

@@ -91,10 +91,11 @@ def load_policy(method: str, checkpoint: str | Path, pick_rule: str | None = Non
 
     if check_method(method) not in LEARNED_METHODS:
         raise ValueError(f"method {method!r} is not a learned policy; learned methods: {', '.join(LEARNED_METHODS)}")
-    model, _ = load_checkpoint(checkpoint, LEARNED_METHODS[method])
     if pick_rule is not None and LEARNED_METHODS[method] != "picktoplace":
         raise ValueError(f"method {method!r} reads its pick off a pick map: it has no pick rule to choose")
-    return make_policy(model, None if pick_rule is None else pick_search(pick_rule))
+    search = None if pick_rule is None else pick_search(pick_rule)
+    model, _ = load_checkpoint(checkpoint, LEARNED_METHODS[method])
+    return make_policy(model, search)
 
 
 def _on_table(world: ClothWorld, xy: np.ndarray) -> tuple[np.ndarray, bool]:

@@ -380,7 +380,7 @@ class Evaluation:
     checkpoint: str | None = None
     checkpoint_sha256: str | None = None
     pool_wall_s: float = 0.0  # wall time of the pool of workers that ran these (and other) episodes
-    pick_rule: str | None = None  # PickToPlace's pick rule (None for other methods)
+    pick_rule: str | None = None  # PickToPlace's pick rule (None: another method, or a file that did not record it)
 
     @property
     def label(self) -> str:
