@@ -117,23 +117,31 @@ def test_screen_is_chosen_by_the_hardware(monkeypatch):
         CoarseToFineSearch(edge_band=0)
 
 
+class _PickPeak(torch.nn.Module):
+    """A stand-in network: its place logits are -1000 everywhere but pixel (10, 10), where they are
+    `peak(cx, cy)` of the pick's centre (the centroid of the pick channel)."""
+
+    def __init__(self):
+        super().__init__()
+        self.unused = torch.nn.Parameter(torch.zeros(1))
+
+    def forward(self, x):
+        grid = torch.arange(64.0)
+        weight = x[:, 1].flatten(1)
+        cx = (weight * grid.repeat(64)).sum(1) / weight.sum(1)
+        cy = (weight * grid.repeat_interleave(64)).sum(1) / weight.sum(1)
+        out = torch.full((x.shape[0], 1, 64, 64), -1e3)
+        out[:, 0, 10, 10] = self.peak(cx, cy)
+        return out
+
+
 def test_coarse_to_fine_finds_the_peak_of_a_smooth_score():
     """A network whose score is a smooth bump over the pick: the search must find the exact peak."""
     model = build_model(ModelConfig(width=2, depth=1), seed=0).eval()
 
-    class Bump(torch.nn.Module):  # place logits = -(distance of the pick from (37, 22))^2 / 50
-        def __init__(self):
-            super().__init__()
-            self.unused = torch.nn.Parameter(torch.zeros(1))
-
-        def forward(self, x):
-            grid = torch.arange(64.0)
-            weight = x[:, 1].flatten(1)
-            cx = (weight * grid.repeat(64)).sum(1) / weight.sum(1)
-            cy = (weight * grid.repeat_interleave(64)).sum(1) / weight.sum(1)
-            out = torch.full((x.shape[0], 1, 64, 64), -1e3)
-            out[:, 0, 10, 10] = -((cx - 37) ** 2 + (cy - 22) ** 2) / 50
-            return out
+    class Bump(_PickPeak):  # place logits = -(distance of the pick from (37, 22))^2 / 50
+        def peak(self, cx, cy):
+            return -((cx - 37) ** 2 + (cy - 22) ** 2) / 50
 
     model.body = Bump()
     mask = np.zeros((64, 64), bool)
@@ -144,25 +152,16 @@ def test_coarse_to_fine_finds_the_peak_of_a_smooth_score():
         assert np.isfinite(d.pick_scores).sum() < 0.45 * mask.sum()
 
 
-class _SpikeAndPlateau(torch.nn.Module):
+class _SpikeAndPlateau(_PickPeak):
     """Place logits whose peak (at pixel (10, 10)) depends on the pick: 3 for the lone pick (20, 20),
     1 for picks within 3 px of (40, 30), -4 elsewhere."""
 
-    def __init__(self):
-        super().__init__()
-        self.unused = torch.nn.Parameter(torch.zeros(1))
-
-    def forward(self, x):
-        grid = torch.arange(64.0)
-        weight = x[:, 1].flatten(1)
-        cx = torch.round((weight * grid.repeat(64)).sum(1) / weight.sum(1))
-        cy = torch.round((weight * grid.repeat_interleave(64)).sum(1) / weight.sum(1))
+    def peak(self, cx, cy):
+        cx, cy = torch.round(cx), torch.round(cy)
         peak = torch.full_like(cx, -4.0)
         peak[((cx - 40).abs() <= 3) & ((cy - 30).abs() <= 3)] = 1.0
         peak[(cx == 20) & (cy == 20)] = 3.0
-        out = torch.full((x.shape[0], 1, 64, 64), -1e3)
-        out[:, 0, 10, 10] = peak
-        return out
+        return peak
 
 
 def test_neighbourhood_search_prefers_a_region_to_a_lone_spike():

@@ -616,13 +616,18 @@ PICK_RULES = ("coarse-to-fine", "neighbourhood", "exhaustive")
 DEFAULT_PICK_RULE = "coarse-to-fine"
 
 
+def check_pick_rule(rule: str) -> str:
+    """`rule` if it names one of `PICK_RULES`; a ValueError otherwise."""
+    if rule not in PICK_RULES:
+        raise ValueError(f"pick rule must be one of {', '.join(PICK_RULES)}, got {rule!r}")
+    return rule
+
+
 def pick_search(rule: str) -> PickSearch:
     """The search strategy of a PickToPlace pick rule named in `PICK_RULES`, with its defaults."""
     searches = {"coarse-to-fine": CoarseToFineSearch, "neighbourhood": NeighbourhoodSearch,
                 "exhaustive": ExhaustiveSearch}
-    if rule not in searches:
-        raise ValueError(f"pick rule must be one of {', '.join(PICK_RULES)}, got {rule!r}")
-    return searches[rule]()
+    return searches[check_pick_rule(rule)]()
 
 
 def make_policy(model: PickToPlace | PickPlace, search: PickSearch | None = None) -> Policy:

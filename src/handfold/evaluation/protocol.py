@@ -128,12 +128,11 @@ class EpisodeSpec:
     def __post_init__(self) -> None:
         check_method(self.method)
         if self.pick_rule is not None:
-            from ..policy import PICK_RULES
+            from ..policy import check_pick_rule
 
             if self.method != "picktoplace":
                 raise ValueError(f"a pick rule is PickToPlace's; method {self.method!r} has none")
-            if self.pick_rule not in PICK_RULES:
-                raise ValueError(f"pick rule must be one of {', '.join(PICK_RULES)}, got {self.pick_rule!r}")
+            check_pick_rule(self.pick_rule)
         if self.configuration not in task_configurations(self.task):
             raise ValueError(f"task {self.task!r} has configurations {list(task_configurations(self.task))}, "
                              f"got {self.configuration!r}")
@@ -472,10 +471,9 @@ def evaluate_protocol(methods: Sequence[str] = PAPER_METHODS, tasks: Sequence[st
     methods = [check_method(m) for m in methods]
     tasks = [check_task(t) for t in tasks]
     if pick_rule is not None:
-        from ..policy import PICK_RULES
+        from ..policy import check_pick_rule
 
-        if pick_rule not in PICK_RULES:
-            raise ValueError(f"pick rule must be one of {', '.join(PICK_RULES)}, got {pick_rule!r}")
+        check_pick_rule(pick_rule)
     if not methods or not tasks:
         raise ValueError("give at least one method and one task")
     if isinstance(runs, Mapping):
