@@ -9,7 +9,9 @@ seeds 200.., other skin tones, left hands), matches tracked actions with the tru
 intervals overlapping by an IoU >= `--overlap`), and reports how far off the event frames are,
 event precision / recall, pick and place errors in centimetres on the table, and whether the chosen
 observation frames are truly still and hand-free. This is a benchmark: it may read ground truth;
-the tracker does not.
+the tracker does not. A place the tracker reports as read before MediaPipe lost the hand
+(`Step.place_unseen` past the dataset's `max_place_unseen`, so the dataset drops it) is left out of
+the place errors and counted in `places_unseen`, its error in `places_unseen_error_cm`.
 
 Gesture clips (`handfold.synthetic.gestures`, `--gestures` per gesture, seeds 500.., both hands,
 every skin tone, recorded fresh into the temporary folder or `--fresh-dir`): `gesture_false_events`
@@ -153,6 +155,7 @@ def mediapipe_share(track, config) -> float:
 
 def evaluate(folder: Path, config, overlap: float, track=None) -> dict:
     """Track one recording (or reuse `track`) and compare with its ground truth."""
+    from handfold.dataset import DatasetConfig
     from handfold.recording import load_ground_truth, read_metadata
     from handfold.tracking import bridge_gaps, extract_episode, track_recording
     from handfold.truth import match_actions
@@ -171,6 +174,7 @@ def evaluate(folder: Path, config, overlap: float, track=None) -> dict:
     still = np.array([c == "1" for c in gt["still_frames"]])
     rows = match_actions(episode, gt, camera, overlap)
     matches = [(gt["actions"][r["action"]], episode.steps[r["step"]]) for r in rows]
+    unseen = [episode.steps[r["step"]].place_unseen > DatasetConfig().max_place_unseen for r in rows]
 
     obs = [f for s in episode.steps for f in (s.observation_before, s.observation_after) if f is not None]
     missing_obs = sum((s.observation_before is None) + (s.observation_after is None) for s in episode.steps)
@@ -183,7 +187,8 @@ def evaluate(folder: Path, config, overlap: float, track=None) -> dict:
             "steps": len(episode.steps), "actions": len(gt["actions"]), "matched": len(matches),
             "pick_cm": [r["pick_cm"] for r in rows],
             "frame_errors": [abs(r["grasp_frame_error"]) for r in rows] + [abs(r["release_frame_error"]) for r in rows],
-            "place_cm": [r["place_cm"] for r in rows],
+            "place_cm": [r["place_cm"] for r, u in zip(rows, unseen) if not u],
+            "unseen_place_cm": [r["place_cm"] for r, u in zip(rows, unseen) if u],
             "obs_ok": int(sum(bool(still[f]) for f in obs)), "obs": len(obs) + missing_obs,
             "samples": samples, "camera": camera, "track": track}
 
@@ -216,6 +221,8 @@ def summarise(results: list[dict]) -> dict:
             "event_recall": round(matched / actions, 4) if actions else 0.0,
             "pick_error_cm_median": q(pick, 50), "pick_error_cm_p90": q(pick, 90),
             "place_error_cm_median": q(place, 50), "place_error_cm_p90": q(place, 90),
+            "places_unseen": sum(len(r["unseen_place_cm"]) for r in results),
+            "places_unseen_error_cm": [round(v, 2) for r in results for v in r["unseen_place_cm"]],
             "event_frame_error_median": q(frames, 50), "event_frame_error_p90": q(frames, 90),
             "events_within_4_frames": round(float(np.mean(frames <= 4)), 4) if len(frames) else None,
             "observation_frames_ok": round(sum(r["obs_ok"] for r in results) / max(sum(r["obs"] for r in results), 1), 4),

@@ -334,6 +334,28 @@ def test_label_episode_reports_dropped_actions(recordings):
     assert a.pick_snap_px <= SMALL.max_snap_px
 
 
+def test_a_place_read_before_the_hand_was_lost_is_dropped(recordings, tmp_path):
+    """A step whose hand MediaPipe lost for longer than the tracker bridges before the pinch opened
+    (`place_unseen`) has the carry's point for a place: dropped with its reason; a loss the tracker
+    bridges keeps it; an episode of version 1 (no such field) reads as no loss."""
+    _, episodes = recordings
+    data = json.loads(episodes[0].read_text())
+    assert "place_unseen" not in data["steps"][0]
+    assert len(label_episode(episodes[0], SMALL).actions) == 1
+    kept = []
+    for unseen in (SMALL.max_place_unseen, SMALL.max_place_unseen + 4):
+        episode = tmp_path / f"unseen_{unseen}.json"
+        episode.write_text(json.dumps(dict(data, version=2, steps=[dict(data["steps"][0], place_unseen=unseen)])))
+        labels = label_episode(episode, SMALL)
+        kept.append(len(labels.actions))
+        if not labels.actions:
+            assert [d["kind"] for d in labels.dropped] == ["place_unseen"]
+            assert f"{unseen} frames" in labels.dropped[0]["reason"]
+    assert kept == [1, 0]
+    with pytest.raises(ValueError, match="max_place_unseen"):
+        DatasetConfig(max_place_unseen=-1)
+
+
 def test_short_moves_are_dropped_with_a_reason(recordings):
     _, episodes = recordings
     good = label_episode(episodes[0], SMALL).actions[0]

@@ -396,6 +396,33 @@ def test_a_grasp_through_a_lost_hand_is_refused():
     assert len(extract_episode(bridge_gaps(lost, 4), TrackerConfig(posture=False)).steps) == 1
 
 
+def test_a_hand_lost_before_it_lets_go_keeps_its_step_and_says_so():
+    """A pinch carried fast to the image's edge, where MediaPipe loses the hand for 8 frames before
+    the fingers open (episode_000's second fold): the action is found, its place is the last held
+    reading (mid-carry), and the step and a warning say for how many frames the hand was unseen; a
+    loss the tracker bridges leaves `place_unseen` at 0."""
+    def carried(lost: int) -> HandTrack:
+        gaps = [None] * 10 + [1.1] * 5 + [0.3] * 14 + [None] * lost + [1.1] * 5 + [None] * 10
+        lm = np.stack([np.full((21, 2), np.nan) if g is None else hand(g, at=(100.0 + 4 * k, 200.0))
+                       for k, g in enumerate(gaps)])
+        detected = np.array([g is not None for g in gaps])
+        track = HandTrack(lm, detected, detected.astype(int), np.where(detected, 0.95, np.nan),
+                          np.where(detected, 5.0, 0.1), (240, 320))
+        return bridge_gaps(track, TrackerConfig().bridge_gap)
+
+    with pytest.warns(TrackingWarning, match="lost the hand for 8 frames before the pinch opened"):
+        step, = extract_episode(carried(8)).steps
+    assert step.place_unseen == 8 and step.place_frame == 28  # the last frame of the held pinch
+    assert step.place[0] == pytest.approx(np.mean(carried(8).landmarks[28, [4, 8], 0]), abs=3.0)
+    assert step.release_frame > 28 + 8
+    bridged, = extract_episode(carried(3)).steps
+    assert bridged.place_unseen == 0
+    # the episode file keeps it
+    with pytest.warns(TrackingWarning):
+        again = Episode.from_dict(json.loads(json.dumps(extract_episode(carried(8)).to_dict())))
+    assert again.steps[0].place_unseen == 8
+
+
 def test_a_16_by_9_video_is_read_unsqueezed():
     from handfold.tracking import mediapipe_input_size
 

@@ -83,7 +83,9 @@ class TrackerConfig:
     - `min_seen`: the share of the grasp's frames (close to open) with the hand's landmarks (found,
       or bridged across a loss of at most `bridge_gap` frames). A hand closing into a fist reads
       like a pinch on its way, then is lost while it is a fist: the grasp seems to last through
-      frames with no hand at all. A held pinch is seen throughout.
+      frames with no hand at all (seen in at most 0.26 of them on the gesture clips). A held pinch
+      is seen throughout, unless MediaPipe loses a hand carrying the cloth fast near the image's
+      edge (0.69 of one shipped fold): then the step says how long (`Step.place_unseen`).
     - `index_fold_min`: the index tip's distance from the wrist over its middle joint's (PIP): below
       1 the tip is folded back towards the palm, as in a fist or a thumbs-up; a pinching index
       reaches forward to the thumb.
@@ -127,7 +129,7 @@ class TrackerConfig:
     place_offset: float = -0.137
     mirror: bool = True
     posture: bool = True
-    min_seen: float = 0.75
+    min_seen: float = 0.5
     index_fold_min: float = 0.85
     index_reach_max: float = 0.85
     others_min: float = 1.15
@@ -559,10 +561,18 @@ class Step:
     before_interval: list[int] | None
     after_interval: list[int] | None
     confidence: float
+    # frames between `place_frame` and the release with no hand seen (found or bridged): past
+    # `TrackerConfig.bridge_gap`, the hand moved on unseen and the place is where the carry was, not
+    # where the cloth was laid (the dataset drops such a step; episode files of version 1 lack it: 0)
+    place_unseen: int = 0
 
     @property
     def complete(self) -> bool:
         return self.observation_before is not None and self.observation_after is not None
+
+
+#: Version 2 added `Step.place_unseen`.
+EPISODE_VERSION = 2
 
 
 @dataclass
@@ -582,7 +592,7 @@ class Episode:
         return [s for s in self.steps if s.complete]
 
     def to_dict(self) -> dict:
-        return {"format": "handfold-episode", "version": 1, **asdict(self)}
+        return {"format": "handfold-episode", "version": EPISODE_VERSION, **asdict(self)}
 
     @staticmethod
     def from_dict(data: dict, where: str = "episode") -> "Episode":
@@ -650,9 +660,12 @@ def _step(data, where: str) -> Step:
     """One step of an episode's JSON, checked field by field."""
     json_object(data, where)
     names = set(Step.__dataclass_fields__)
-    if set(data) != names:
-        raise FieldError(f"{where}: missing fields {sorted(names - set(data))}, unknown {sorted(set(data) - names)}")
+    missing = names - set(data) - {"place_unseen"}  # an episode of version 1 has no place_unseen
+    if missing or set(data) - names:
+        raise FieldError(f"{where}: missing fields {sorted(missing)}, unknown {sorted(set(data) - names)}")
     values = dict(data)
+    if "place_unseen" in data:
+        values["place_unseen"] = _int(data["place_unseen"], f"{where}: place_unseen")
     values["pick"] = _pair(data["pick"], f"{where}: pick", integer=False, minimum=None)
     values["place"] = _pair(data["place"], f"{where}: place", integer=False, minimum=None)
     for name in ("grasp_frame", "release_frame", "pick_frame", "place_frame"):
@@ -737,6 +750,11 @@ def extract_episode(track: HandTrack, config: TrackerConfig | None = None, recor
         open_f = _event_landmark_frame(track, ev.close + int(held[-1]) if held.size else ev.open - 1, -1)
         pick = _tip_midpoint(track, close_f, config.pick_offset)
         place = _tip_midpoint(track, open_f, config.place_offset)
+        unseen = int(np.count_nonzero(~track.present[open_f + 1:ev.open]))
+        if unseen > config.bridge_gap:
+            warn(f"action {len(steps) + 1} (release at frame {ev.open}): MediaPipe lost the hand for {unseen} frames "
+                 f"before the pinch opened, so its place (read at frame {open_f}) is where the carry was, not "
+                 "where the cloth was laid")
         prev_release = events[i - 1].open if i > 0 and events[i - 1].open is not None else -1
         next_grasp = events[i + 1].close if i + 1 < len(events) else track.n_frames
         before = [r for r in runs if r[1] <= ev.close and r[0] > prev_release]
@@ -760,7 +778,7 @@ def extract_episode(track: HandTrack, config: TrackerConfig | None = None, recor
                           observation_after=int(after[0][1] - 1 - config.observation_margin) if after else None,
                           before_interval=list(before[-1]) if before else None,
                           after_interval=list(after[0]) if after else None,
-                          confidence=round(confidence, 4)))
+                          confidence=round(confidence, 4), place_unseen=unseen))
     if not steps:
         raise TrackingError(f"the hand was tracked in {int(track.present.sum())} frames but no complete "
                             f"pinch-and-release was found (thresholds {grasp} / {release}, mode {config.mode})")

@@ -6,9 +6,16 @@ Records the gesture clips the posture thresholds were chosen on (`record_gesture
 five clips per gesture), tracks them with `handfold.tracking.track_hands` (plain and mirrored
 readings, averaged), and keeps every grasp the pinch signal closes (before the posture test), frame
 by frame from its close to its open: the landmarks in pixels (null where there was no hand) and
-whether MediaPipe found the hand. From three shipped recordings it keeps the true pinches that lie
+whether MediaPipe found the hand. From shipped recordings it keeps the true pinches that lie
 nearest a posture threshold, and episode_000's grasp with no hand in view (frames 260-291).
 MediaPipe's readings depend a little on the CPU; the file was written on the project's AMD EPYC.
+
+The file holds the readings of the day each grasp was added: the gesture clips and the first five
+shipped grasps from the recordings and clips before 2026-12-20 (since re-recorded: their frames are
+no longer there), and episode_000's second fold (frames 504-530, the hand lost for 8 frames as it
+carries the corner towards the image's edge: seen in 69% of the grasp) from today's recordings,
+appended. Run today, the script writes the clips' and recordings' readings of today and says which
+listed grasps it no longer finds.
 """
 
 from __future__ import annotations
@@ -24,7 +31,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[2]
 #: Shipped grasps kept (recording, close frame): the ones nearest a threshold, and a grasp with no hand.
 SHIPPED = (("episode_014", 124), ("episode_002", 909), ("episode_012", 295), ("episode_010", 442),
-           ("episode_000", 260))
+           ("episode_000", 260), ("episode_000", 504))
 
 
 def grasps(track, config) -> list[tuple[int, int]]:
@@ -66,6 +73,10 @@ def main() -> int:
                 if (name, c) in SHIPPED:
                     label = "no_hand" if (name, c) == ("episode_000", 260) else "shipped_pinch"
                     out.append(entry(track, c, o, label, f"data/recordings/{name}"))
+    found = {(e["source"].rsplit("/", 1)[-1], e["frames"][0]) for e in out}
+    for name, close in SHIPPED:
+        if (name, close) not in found:
+            print(f"{name}: no grasp closes at frame {close} any more; not written")
     data = {"note": __doc__.strip().splitlines()[0], "image_size": [240, 320], "grasps": out}
     Path(args.out).write_text(json.dumps(data, separators=(",", ":")) + "\n")
     print(f"{len(out)} grasps -> {args.out}")

@@ -66,6 +66,10 @@ class DatasetConfig:
     the paper. `max_snap_px`: an action whose pick or place lies further than this (64x64 pixels,
     0.625 cm each) from the eroded cloth mask is dropped, not snapped: tracking went wrong there.
     `min_confidence`: tracked steps below this tracking confidence are dropped.
+    `max_place_unseen`: a step whose hand MediaPipe lost for more than this many frames between its
+    place reading and the pinch opening (`tracking.Step.place_unseen`) is dropped: the hand moved
+    on unseen, so its place is a point of the carry, not where the cloth was laid (4 = the
+    tracker's `bridge_gap`, the longest loss it fills in; docs/design.md, section 2).
     `min_move_px`: an action that moves the cloth less than this (pick to place, 64x64 pixels; 3 px
     = 1.9 cm) is dropped: small touch-ups teach the network that the place lies at the pick, and
     since the policy ranks picks by how sharply their place map peaks, a network trained with them
@@ -76,6 +80,7 @@ class DatasetConfig:
     max_snap_px: float = 8.0
     erosion: int = EROSION_PX
     min_confidence: float = 0.0
+    max_place_unseen: int = 4
     min_move_px: float = 3.0
     seed: int = 0
     augment: AugmentConfig = field(default_factory=AugmentConfig)
@@ -89,6 +94,8 @@ class DatasetConfig:
             raise ValueError(f"min_move_px must be >= 0, got {self.min_move_px}")
         if self.erosion < 0:
             raise ValueError(f"erosion must be >= 0 pixels, got {self.erosion}")
+        if not (isinstance(self.max_place_unseen, int) and self.max_place_unseen >= 0):
+            raise ValueError(f"max_place_unseen must be a number of frames >= 0, got {self.max_place_unseen!r}")
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -205,6 +212,11 @@ def label_episode(episode_file: str | Path, config: DatasetConfig | None = None,
         if step.confidence < config.min_confidence:
             drop(f"tracking confidence {step.confidence:.2f} below min_confidence {config.min_confidence}",
                  "low_confidence")
+            continue
+        if step.place_unseen > config.max_place_unseen:
+            drop(f"the hand was out of sight for {step.place_unseen} frames before it let go (more than "
+                 f"max_place_unseen {config.max_place_unseen}): the place read is not where the cloth was laid",
+                 "place_unseen")
             continue
         if not (np.all(np.isfinite(step.pick)) and np.all(np.isfinite(step.place))):
             drop(f"pick {step.pick} or place {step.place} is not finite", "not_finite")
