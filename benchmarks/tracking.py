@@ -179,9 +179,10 @@ def evaluate(folder: Path, config, overlap: float, track=None) -> dict:
     obs = [f for s in episode.steps for f in (s.observation_before, s.observation_after) if f is not None]
     missing_obs = sum((s.observation_before is None) + (s.observation_after is None) for s in episode.steps)
     samples = []  # for fitting the pinch offset: (landmarks at event, true pixel)
-    for a, s in matches:
+    for (a, s), u in zip(matches, unseen):  # an unseen place (NaN landmarks) is not fitted on
         samples.append((track.landmarks[s.pick_frame], a["pick"]["pixel"], a["pick"]["world"][2]))
-        samples.append((track.landmarks[s.place_frame], a["place"]["pixel"], a["place"]["world"][2]))
+        samples.append((np.full((21, 2), np.nan) if u else track.landmarks[s.place_frame], a["place"]["pixel"],
+                        a["place"]["world"][2]))
     return {"name": folder.parent.name + "/" + folder.name, "frames": track.n_frames, "seconds": seconds,
             "mediapipe_frames": mediapipe_share(track, config) * track.n_frames,
             "steps": len(episode.steps), "actions": len(gt["actions"]), "matched": len(matches),

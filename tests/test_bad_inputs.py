@@ -166,6 +166,10 @@ EPISODE_EDITS = [
     ("frame negative", _step_edit("grasp_frame", -4), "grasp_frame"),
     ("frame 2.5", _step_edit("pick_frame", 2.5), "pick_frame"),
     ("confidence 3", _step_edit("confidence", 3), "confidence"),
+    ("place_unseen negative", _step_edit("place_unseen", -1), "place_unseen"),
+    ("place_unseen missing", lambda d: {**d, "steps": [{k: v for k, v in s.items() if k != "place_unseen"}
+                                                       for s in d["steps"]]}, "place_unseen"),
+    ("a newer version", lambda d: {**d, "version": 99}, "version 99"),
     ("interval backwards", _step_edit("before_interval", [9, 2]), "before_interval"),
     ("an unknown step field", _step_edit("colour", "red"), "colour"),
     ("steps not a list", lambda d: {**d, "steps": {"0": 1}}, "steps"),

@@ -356,6 +356,15 @@ def test_a_place_read_before_the_hand_was_lost_is_dropped(recordings, tmp_path):
         DatasetConfig(max_place_unseen=-1)
 
 
+def test_the_shipped_fold_read_before_the_hand_was_lost_is_the_one_dropped_from_episode_000():
+    """episode_000's second fold: MediaPipe lost the hand for 8 frames before it let go, so the
+    tracker kept the step with place_unseen 8 and the dataset leaves it out; its other steps stay."""
+    shipped = Path(__file__).resolve().parents[1] / "data" / "episodes" / "episode_000.json"
+    labels = label_episode(shipped, DatasetConfig())
+    assert [(d["step"], d["kind"]) for d in labels.dropped] == [(7, "place_unseen")]
+    assert labels.steps == 8 and len(labels.actions) == 7
+
+
 def test_short_moves_are_dropped_with_a_reason(recordings):
     _, episodes = recordings
     good = label_episode(episodes[0], SMALL).actions[0]

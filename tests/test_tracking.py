@@ -4,6 +4,7 @@ import itertools
 import json
 import subprocess
 import sys
+import warnings
 from dataclasses import replace
 from pathlib import Path
 
@@ -415,7 +416,9 @@ def test_a_hand_lost_before_it_lets_go_keeps_its_step_and_says_so():
     assert step.place_unseen == 8 and step.place_frame == 28  # the last frame of the held pinch
     assert step.place[0] == pytest.approx(np.mean(carried(8).landmarks[28, [4, 8], 0]), abs=3.0)
     assert step.release_frame > 28 + 8
-    bridged, = extract_episode(carried(3)).steps
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", TrackingWarning)  # a bridged loss: nothing to warn about
+        bridged, = extract_episode(carried(3)).steps
     assert bridged.place_unseen == 0
     # the episode file keeps it
     with pytest.warns(TrackingWarning):

@@ -561,9 +561,10 @@ class Step:
     before_interval: list[int] | None
     after_interval: list[int] | None
     confidence: float
-    # frames between `place_frame` and the release with no hand seen (found or bridged): past
-    # `TrackerConfig.bridge_gap`, the hand moved on unseen and the place is where the carry was, not
-    # where the cloth was laid (the dataset drops such a step; episode files of version 1 lack it: 0)
+    # frames between `place_frame` and the release with no hand seen (neither found nor bridged
+    # across a loss of at most `TrackerConfig.bridge_gap` frames): the hand moved on unseen, so the
+    # place is where the carry was, not where the cloth was laid (the dataset drops such a step,
+    # `DatasetConfig.max_place_unseen`; in an episode file of version 1 there is none: 0)
     place_unseen: int = 0
 
     @property
@@ -601,6 +602,10 @@ class Episode:
         json_object(data, where)
         if data.get("format") != "handfold-episode":
             raise ValueError(f"{where} is not a handfold episode (missing format: handfold-episode)")
+        version = data.get("version", 1)
+        if not (isinstance(version, int) and 1 <= version <= EPISODE_VERSION):
+            raise FieldError(f"{where}: version {version!r} is not one this handfold reads (1 to {EPISODE_VERSION}); "
+                             "is the file from a newer handfold?")
         fields_ = {k: v for k, v in data.items() if k not in ("format", "version")}
         known = set(Episode.__dataclass_fields__)
         missing = sorted({"recording", "image_size", "steps", "still_intervals", "config"} - set(fields_))
@@ -618,7 +623,7 @@ class Episode:
             fields_["n_frames"] = _int(fields_["n_frames"], f"{where}: n_frames")
         if not isinstance(fields_["steps"], list):
             raise FieldError(f"{where}: steps must be a list, got {type(fields_['steps']).__name__}")
-        fields_["steps"] = [_step(s, f"{where}: steps[{k}]") for k, s in enumerate(fields_["steps"])]
+        fields_["steps"] = [_step(s, f"{where}: steps[{k}]", version) for k, s in enumerate(fields_["steps"])]
         return Episode(**fields_)
 
     def save(self, path: str | Path) -> Path:
@@ -656,11 +661,11 @@ def _intervals(value, where: str) -> list[list[int]]:
     return pairs
 
 
-def _step(data, where: str) -> Step:
-    """One step of an episode's JSON, checked field by field."""
+def _step(data, where: str, version: int = EPISODE_VERSION) -> Step:
+    """One step of an episode's JSON (of file format `version`), checked field by field."""
     json_object(data, where)
     names = set(Step.__dataclass_fields__)
-    missing = names - set(data) - {"place_unseen"}  # an episode of version 1 has no place_unseen
+    missing = names - set(data) - ({"place_unseen"} if version < 2 else set())
     if missing or set(data) - names:
         raise FieldError(f"{where}: missing fields {sorted(missing)}, unknown {sorted(set(data) - names)}")
     values = dict(data)

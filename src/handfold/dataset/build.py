@@ -163,8 +163,8 @@ def label_episode(episode_file: str | Path, config: DatasetConfig | None = None,
     """Observations and snapped labels of every step of one tracked episode (no augmentation).
 
     `recording` may pass the already opened Recording. Steps that cannot be used (no observation,
-    a frame outside the recording, an empty or full-frame mask, a depth hole, a long snap, low
-    tracking confidence) are listed in `dropped` with the reason, never silently skipped.
+    low tracking confidence, a place read before the hand was lost, a frame outside the recording,
+    an empty or full-frame mask, a depth hole, a short move, a long snap) are listed in `dropped` with the reason, never silently skipped.
     """
     from ..recording import RecordingError, open_recording
     from ..tracking import Episode
