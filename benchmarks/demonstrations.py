@@ -24,11 +24,12 @@ PickToPlace improve with more demonstrations? Every point of the curve is the wh
    crumpled task (`--heldout-runs` seeds no demonstration used).
 
 Writes the curve (JSON, no pickle) to `--json` and prints it as the last line of stdout. Notebook 04
-plots `data/evaluations/demonstrations.json` when it is there. On a 2-core CPU with the defaults: recording the 30 extra demonstrations
-took 12 min, tracking them 8 min, and the datasets, trainings and evaluations 63 min (the
-`seconds` the JSON records; it counts only what that run did, not what it found done already).
-Networks trained alike on one machine are bit-identical; on another, float rounding makes them
-differ (docs/design.md, section 6).
+plots `data/evaluations/demonstrations.json` when it is there. On a 2-core CPU with the defaults
+(2026-12-20): recording the 30 extra demonstrations took about 22 min on one worker, and tracking
+them, the datasets, trainings and evaluations 40 min (the `seconds` the JSON records; it counts
+only what that run did, not what it found done already). The 10-demonstration point trains on the
+shipped dataset with the shipped recipe, as `handfold train` does. Networks trained alike on one
+machine are bit-identical; on another, float rounding makes them differ (docs/design.md, section 6).
 """
 
 from __future__ import annotations

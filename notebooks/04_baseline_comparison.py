@@ -353,9 +353,8 @@ if "picktoplace" in checkpoints_used:
 # network at 4,000 steps) and the same five held-out validation demonstrations for every point. Each
 # network is then scored as in section 8 (the place given the demonstrated pick) and in closed loop
 # on the smooth task and on held-out crumpled starts. That is a training run and two evaluations per
-# point, about an hour and a half on two cores, so the course ships the result when it has one and
-# plots it here. It has none at the moment: the last curve was made with an earlier teacher and
-# training recipe, and was withdrawn when the course was retrained; run the benchmark to make it.
+# point, about an hour on two cores, so the course ships the result (`data/evaluations/`) and plots
+# it here.
 
 # %%
 import json
@@ -377,9 +376,12 @@ else:
 # Read it with the training budget in mind: every point trains for the same 4,000 steps, so the
 # network with 40 demonstrations sees each of its actions a quarter as often as the one with 10, and
 # more demonstrations can only help once the training is long enough to use them (docs/design.md,
-# section 6, measured this with the earlier teacher). On the right, each fold phase has five
-# held-out actions, so its share moves in steps of 0.2; on the left, ten starts a point give wide
-# intervals, and networks trained alike on the same data can differ by several successes.
+# section 6). In the shipped curve they do not: from 10 to 40 demonstrations the held-out smoothing
+# place stays near half within 3 px, the crumpled starts stay at 2 of 10 with the smoothing no
+# better, and the smooth starts drop, since the folds are seen less often. On the right, each fold
+# phase has five held-out actions, so its share moves in steps of 0.2; on the left, ten starts a
+# point give wide intervals, and networks trained alike on the same data can differ by several
+# successes.
 
 # %% [markdown]
 # ## 10. What the comparison shows
