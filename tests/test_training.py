@@ -125,7 +125,8 @@ def test_fold_repeats_weight_each_epoch_towards_the_folds(tiny_dataset):
     steps = {i: e["steps"] for i, e in enumerate(tiny_dataset.manifest["episodes"])}
     last_two = {(int(e), int(t)) for e, t in zip(arrays["action_episode"], arrays["action_step"]) if t >= steps[int(e)] - 2}
     fold_actions = {(int(arrays["action_episode"][a]), int(arrays["action_step"][a])) for a in arrays["action"][folds]}
-    assert fold_actions == last_two and len(last_two) == 2 and 0 < folds.sum() < len(folds)
+    # episode_000 trains: its first fold is step 6; its second (step 7) the dataset drops (place unseen)
+    assert fold_actions == last_two == {(0, 6)} and 0 < folds.sum() < len(folds)
     pool = epoch_pool(folds, 3)
     seen = np.concatenate([_batch_indices(pool, 1, 0, step)[1] for step in range(len(pool))])
     counts = np.bincount(seen, minlength=len(folds))
