@@ -164,7 +164,8 @@ def label_episode(episode_file: str | Path, config: DatasetConfig | None = None,
 
     `recording` may pass the already opened Recording. Steps that cannot be used (no observation,
     low tracking confidence, a place read before the hand was lost, a frame outside the recording,
-    an empty or full-frame mask, a depth hole, a short move, a long snap) are listed in `dropped` with the reason, never silently skipped.
+    an empty or full-frame mask, a depth hole, a short move, a long snap) are listed in `dropped`
+    with the reason, never silently skipped.
     """
     from ..recording import RecordingError, open_recording
     from ..tracking import Episode
