@@ -411,18 +411,19 @@ def test_a_hand_lost_before_it_lets_go_keeps_its_step_and_says_so():
                           np.where(detected, 5.0, 0.1), (240, 320))
         return bridge_gaps(track, TrackerConfig().bridge_gap)
 
+    lost = carried(8)
     with pytest.warns(TrackingWarning, match="lost the hand for 8 frames before the pinch opened"):
-        step, = extract_episode(carried(8)).steps
+        episode = extract_episode(lost)
+    step, = episode.steps
     assert step.place_unseen == 8 and step.place_frame == 28  # the last frame of the held pinch
-    assert step.place[0] == pytest.approx(np.mean(carried(8).landmarks[28, [4, 8], 0]), abs=3.0)
+    assert step.place[0] == pytest.approx(np.mean(lost.landmarks[28, [4, 8], 0]), abs=3.0)
     assert step.release_frame > 28 + 8
     with warnings.catch_warnings():
         warnings.simplefilter("error", TrackingWarning)  # a bridged loss: nothing to warn about
         bridged, = extract_episode(carried(3)).steps
     assert bridged.place_unseen == 0
     # the episode file keeps it
-    with pytest.warns(TrackingWarning):
-        again = Episode.from_dict(json.loads(json.dumps(extract_episode(carried(8)).to_dict())))
+    again = Episode.from_dict(json.loads(json.dumps(episode.to_dict())))
     assert again.steps[0].place_unseen == 8
 
 
