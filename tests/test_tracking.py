@@ -437,6 +437,29 @@ def test_a_16_by_9_video_is_read_unsqueezed():
     assert mediapipe_input_size((1280, 720), config) == (135, 240)
 
 
+@pytest.mark.parametrize("height, width, size", [(720, 1280, (320, 180)), (480, 640, (320, 240)),
+                                                 (1080, 1920, (320, 180)), (721, 1281, (320, 180)),
+                                                 (240, 320, (320, 240))])
+def test_downscale_averages_areas_as_one_resize_does(height, width, size):
+    """The halving path must give the size asked and the block means a direct INTER_AREA gives, to
+    within the one grey level each halving's rounding may move; an exact halving is identical."""
+    import cv2
+
+    from handfold.tracking import downscale
+
+    rng = np.random.default_rng(3)
+    smooth = cv2.GaussianBlur(rng.integers(0, 256, (height, width, 3), dtype=np.uint8), (0, 0), 3)
+    image = np.clip(smooth.astype(int) + rng.integers(-40, 41, smooth.shape), 0, 255).astype(np.uint8)
+    direct = cv2.resize(image, size, interpolation=cv2.INTER_AREA)
+    small = downscale(image, size)
+    assert small.shape == (size[1], size[0], 3) and small.dtype == np.uint8
+    gap = np.abs(small.astype(int) - direct)
+    if (width, height) == (size[0] * 2, size[1] * 2) or (width, height) == size:
+        assert gap.max() == 0
+    else:  # a misaligned block or swapped channels would move many pixels by far more on this image
+        assert gap.max() <= 1
+
+
 def test_the_pipelined_readings_are_the_one_at_a_time_ones():
     """track_hands runs the plain and mirrored readings on their own threads, ahead of each other;
     each MediaPipe tracker must still see the frames one at a time, in order, as it would alone:

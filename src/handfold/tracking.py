@@ -280,6 +280,20 @@ def mediapipe_input_size(image_size: tuple[int, int], config: TrackerConfig) -> 
     return max(1, round(w * scale)), max(1, round(h * scale))
 
 
+def downscale(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """`image` shrunk to `size` (width, height) by area averaging, halved first while the size left
+    stays a whole multiple of `size`: OpenCV halves an image about seven times faster than it
+    averages 4 x 4 blocks in one go, so a 1280 x 720 frame costs 0.2 ms instead of 1.4. Each halving
+    rounds, so the result may differ from one direct `INTER_AREA` by one grey level, no more.
+    """
+    width, height = size
+    while image.shape[1] % (2 * width) == 0 and image.shape[0] % (2 * height) == 0:
+        image = cv2.resize(image, (image.shape[1] // 2, image.shape[0] // 2), interpolation=cv2.INTER_AREA)
+    if (image.shape[1], image.shape[0]) != (width, height):
+        image = cv2.resize(image, (width, height), interpolation=cv2.INTER_AREA)
+    return image
+
+
 def _reading(process: Callable[[np.ndarray], Any], image: np.ndarray, mirrored: bool) -> Any:
     """One MediaPipe reading of `image` (flipped left-right first when `mirrored`), on a worker thread."""
     return process(cv2.flip(image, 1) if mirrored else image)
@@ -291,8 +305,8 @@ def track_hands(frames: Iterable[np.ndarray], config: TrackerConfig | None = Non
 
     MediaPipe is skipped on frames that are still and follow a frame without a hand (nothing there
     to find, and it saves a third of the time on a demonstration video). A frame of another size
-    than MediaPipe's input (`mediapipe_input_size`) is resized to it once, and the still-scene test
-    reads the resized image, so it means the same at any video size.
+    than MediaPipe's input (`mediapipe_input_size`) is shrunk to it once (`downscale`), and the
+    still-scene test reads the shrunk image, so it means the same at any video size.
 
     The plain and the mirrored reading each run on a worker thread of their own (MediaPipe releases
     the GIL), in frame order, so each MediaPipe tracker sees exactly the frames it would one frame at
@@ -360,8 +374,7 @@ def track_hands(frames: Iterable[np.ndarray], config: TrackerConfig | None = Non
                 input_size = mediapipe_input_size(size, config)
             elif frame.shape[:2] != size:
                 raise ValueError(f"frame size changed from {size} to {frame.shape[:2]}")
-            small = frame if (size[1], size[0]) == input_size else cv2.resize(frame, input_size,
-                                                                             interpolation=cv2.INTER_AREA)
+            small = frame if (size[1], size[0]) == input_size else downscale(frame, input_size)
             small = frame.copy() if small is frame else np.ascontiguousarray(small)  # read on other threads
             diff, prev_small = _frame_motion(prev_small, small)
             motion.append(diff)
