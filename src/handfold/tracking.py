@@ -284,7 +284,8 @@ def downscale(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     """`image` shrunk to `size` (width, height) by area averaging, halved first while the size left
     stays a whole multiple of `size`: OpenCV halves an image about seven times faster than it
     averages 4 x 4 blocks in one go, so a 1280 x 720 frame costs 0.2 ms instead of 1.4. Each halving
-    rounds, so the result may differ from one direct `INTER_AREA` by one grey level, no more.
+    rounds, so the result may differ from one direct `INTER_AREA` by one grey level, no more. An
+    image already of that size comes back as it is (not a copy).
     """
     width, height = size
     while image.shape[1] % (2 * width) == 0 and image.shape[0] % (2 * height) == 0:
@@ -374,7 +375,7 @@ def track_hands(frames: Iterable[np.ndarray], config: TrackerConfig | None = Non
                 input_size = mediapipe_input_size(size, config)
             elif frame.shape[:2] != size:
                 raise ValueError(f"frame size changed from {size} to {frame.shape[:2]}")
-            small = frame if (size[1], size[0]) == input_size else downscale(frame, input_size)
+            small = downscale(frame, input_size)  # the frame itself when it is already that size
             small = frame.copy() if small is frame else np.ascontiguousarray(small)  # read on other threads
             diff, prev_small = _frame_motion(prev_small, small)
             motion.append(diff)
