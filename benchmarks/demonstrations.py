@@ -160,7 +160,7 @@ def evaluate_point(checkpoint: Path, dataset: Path, smooth_runs: int, heldout_ru
         if runs:
             ev = evaluate("picktoplace", task, runs=runs, checkpoint=str(checkpoint), workers=workers, progress=False)
             point[task] = {"successes": ev.successes, "episodes": len(ev.records), "iou_mean": ev.iou_mean,
-                           "isc_mean": ev.isc_mean}
+                           "isc_mean": ev.isc_mean, "score_window": ev.score_window}
     return point
 
 

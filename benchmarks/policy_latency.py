@@ -3,7 +3,9 @@
     python benchmarks/policy_latency.py [--checkpoint data/checkpoints/picktoplace.pt] [--repeats 5]
                                         [--batch-size 32] [--threads N] [--device cpu]
                                         [--dataset DIR] [--agreement-samples 200]
-                                        [--search coarse-to-fine|neighbourhood]
+                                        [--search coarse-to-fine|neighbourhood] [--score-window 9]
+
+`--score-window` is the pick score's window (`handfold.policy.pick_score`; 1: the paper's peak).
 
 Timing: the flat cloth of the cloth world (~1,300 mask pixels of 64x64). `decision_s_median` is
 `PickToPlacePolicy.decide` with `--search` (by default the policy's default, the coarse-to-fine
@@ -58,6 +60,7 @@ def main() -> None:
     parser.add_argument("--verify-top", type=int, default=16, help="coarse-to-fine search")
     parser.add_argument("--refine-top", type=int, help="picks refined around (default 8 neighbourhood, 32 coarse-to-fine)")
     parser.add_argument("--edge-band", type=int, default=2)
+    parser.add_argument("--score-window", type=int, help="pick score window (default handfold.policy.SCORE_WINDOW)")
     args = parser.parse_args()
 
     import numpy as np
@@ -65,8 +68,8 @@ def main() -> None:
 
     from handfold.dataset import observe_frame
     from handfold.models import ModelConfig, build_model, count_parameters, load_checkpoint
-    from handfold.policy import (CoarseToFineSearch, ExhaustiveSearch, NeighbourhoodSearch, PickToPlacePolicy,
-                                 naive_decide)
+    from handfold.policy import (SCORE_WINDOW, CoarseToFineSearch, ExhaustiveSearch, NeighbourhoodSearch,
+                                 PickToPlacePolicy, naive_decide)
     from handfold.training import pick_device
     from handfold.world import ClothWorld, crumpled
 
@@ -94,7 +97,8 @@ def main() -> None:
         exact_search = ExhaustiveSearch()
         settings = {"screen": search.precision(device), "verify_top": search.verify_top,
                     "refine_top": search.refine_top, "edge_band": search.edge_band}
-    policy = PickToPlacePolicy(model, search, batch_size=args.batch_size)
+    window = SCORE_WINDOW if args.score_window is None else args.score_window
+    policy = PickToPlacePolicy(model, search, batch_size=args.batch_size, score_window=window)
 
     def timed(fn, repeats):
         times = []
@@ -114,7 +118,8 @@ def main() -> None:
     exact_agree, naive_s = [], None
     for k, obs in enumerate(observations):
         exact = policy.decide(obs, search=ExhaustiveSearch())
-        seconds, naive = timed(lambda: naive_decide(model, obs), args.naive_repeats if k == 0 else 1)
+        seconds, naive = timed(lambda: naive_decide(model, obs, score_window=window),
+                               args.naive_repeats if k == 0 else 1)
         naive_s = seconds if k == 0 else naive_s
         exact_agree.append(bool(np.array_equal(exact.pick, naive.pick) and np.array_equal(exact.place, naive.place)))
         _log(f"observation {k}: naive {seconds:.2f} s, exhaustive gives the same pick and place: {exact_agree[-1]}")
@@ -122,6 +127,7 @@ def main() -> None:
     agree, scored_share = _agreement(policy, exact_search, args.dataset, args.agreement_samples)
     print(json.dumps({
         "mask_pixels": int(flat.mask.sum()), "decision_s_median": decision_s, "search": search.name, **settings,
+        "score_window": window,
         "exhaustive_s_median": exhaustive_s, "naive_s_median": naive_s,
         "naive": "one pick at a time through the whole network",
         "speedup": naive_s / decision_s, "agreement": float(np.mean(agree)), "agreement_observations": len(agree),

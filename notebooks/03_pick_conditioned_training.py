@@ -49,7 +49,10 @@
 # What we do differently from the paper's code: the pick channel uses the same `HEATMAP_SIGMA` in
 # training and at test time (it used 3 and 2); every mask pixel is a candidate at test time (it scored
 # every 2nd) and a coarse-to-fine search finds the best one at a quarter of the cost (it screens in
-# bfloat16 where the CPU has native units for it, and re-scores the best picks in float32); validation scores
+# bfloat16 where the CPU has native units for it, and re-scores the best picks in float32); a pick
+# scores the mean place probability of the best 9 x 9 square of its map, not the map's single
+# highest pixel (the peak favours short, sharp pulls over folds, and lone spikes; on 40 held-out
+# crumpled starts the window succeeded 9 times, the peak 4: docs/design.md, section 8); validation scores
 # every 2nd, as the paper; the dataset leaves out the demonstrator's touch-ups that move the cloth
 # less than 1.9 cm (notebook 02: with them, the policy learned to nudge); the best checkpoint is the
 # one whose place, given the demonstrated pick, is closest on every validation sample (the full
@@ -141,8 +144,8 @@ plt.tight_layout(); plt.show()
 #
 # For a validation observation: the place probabilities for the demonstrated pick and for a pick far
 # from it (a good pick's map has a confident peak; a bad pick's map stays dark, which is what the
-# negatives taught), then the score of every pick on the cloth (its place map's maximum) and the
-# policy's choice. The shipped checkpoint (trained longer, `data/checkpoints/picktoplace.pt`) is used
+# negatives taught), then the score of every pick on the cloth (its place map's best mean over a
+# 9 x 9 square, `handfold.policy.pick_score`) and the policy's choice. The shipped checkpoint (trained longer, `data/checkpoints/picktoplace.pt`) is used
 # when present.
 
 # %%
@@ -165,7 +168,7 @@ for a, (name, p) in zip(ax[:2], picks.items()):
     a.imshow(obs, cmap="gray"); a.imshow(probability, alpha=0.6, cmap="magma")
     a.plot(*p, "c^"); a.set_title(f"{name}: peak {probability.max():.2f}")
 ax[2].imshow(decision.pick_scores, cmap="viridis"); ax[2].plot(*decision.pick, "r^")
-ax[2].set_title("pick map (each pick's place peak)")
+ax[2].set_title("pick map (each pick's score)")
 ax[3].imshow(obs, cmap="gray"); ax[3].annotate("", decision.place, decision.pick, arrowprops=dict(color="c", arrowstyle="->"))
 ax[3].annotate("", val["place"][i], val["pick"][i], arrowprops=dict(color="y", arrowstyle="->"))
 ax[3].set_title(f"policy (cyan) vs demonstration (yellow)")

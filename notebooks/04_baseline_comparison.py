@@ -33,7 +33,8 @@
 # 6. a gallery of initial and best states per method;
 # 7. the baseline's typical failure, a pick and a place that do not correspond, next to PickToPlace's
 #    choice on the same observation;
-# 8. where PickToPlace falls short: its place prediction, given the demonstrator's own picks;
+# 8. where PickToPlace falls short: its place prediction, given the demonstrator's own picks, and
+#    its pick score (the paper's peak against the default window);
 # 9. what more demonstrations buy (a curve the paper could not afford to measure);
 # 10. what the comparison shows about conditioning the place on the pick.
 #
@@ -56,6 +57,7 @@ workers = 2                 # episodes run in parallel processes
 seed = 0
 checkpoints = {"picktoplace": "../data/checkpoints/picktoplace.pt", "pickplace": "../data/checkpoints/pickplace.pt"}
 human_pick_runs = 2         # section 8: full-task runs per configuration with the demonstrator's picks (0: skip)
+peak_score_runs = 20        # section 8: held-out starts PickToPlace also runs with the paper's peak pick score (0: skip)
 dataset_dir = None          # section 8: if None, notebook 02's dataset in output_dir, built from `diagnostic_episodes` if missing
 diagnostic_episodes = "../data/episodes/*.json"  # section 8: what the dataset is built from if missing
 diagnostic_actions = None   # section 8: actions per split scored given their demonstrated pick (None: all)
@@ -272,7 +274,8 @@ else:
 # ## 8. Where PickToPlace falls short of the paper
 #
 # PickToPlace has two halves: a **place** predicted for a pick, and the **pick rule** (the pick
-# whose place map peaks highest). Two measurements tell which half fails, and on which moves.
+# whose place map holds the most probability near its best place). Three measurements tell which
+# half fails, and on which moves.
 #
 # **The demonstrator's pick, the network's place** (the diagnostic method `human_pick`, not one of the
 # paper's): in each full-task episode the demonstrator chooses its next action on the camera frame,
@@ -344,6 +347,35 @@ if "picktoplace" in checkpoints_used:
 # pick, the place is wrong, and more so on the states the policy's own moves lead to.
 
 # %% [markdown]
+# **The pick score.** The policy ranks a pick by the mean place probability over the best 9 x 9
+# square of its place map (`handfold.policy.pick_score`); the paper ranked it by the map's single
+# highest pixel. A short pull's place is sharper than a fold's across the cloth, so by the peak a
+# pull outscores a fold the network finds as likely, and a lone bright pixel can win too. The cell
+# runs PickToPlace with the paper's peak (`score_window=1`) from the first held-out starts and sets it
+# beside the default from the same starts.
+
+# %%
+from handfold.evaluation import summarize, wilson_interval
+from handfold.policy import PEAK_WINDOW, SCORE_WINDOW
+
+peak_score = None
+if peak_score_runs and "picktoplace" in checkpoints_used and "heldout" in results:
+    shown = min(peak_score_runs, len(results["heldout"]["picktoplace"].records))
+    peak_score = evaluate("picktoplace", "heldout", runs=shown, steps=steps, seed=seed,
+                          checkpoint=checkpoints_used["picktoplace"], workers=workers, score_window=PEAK_WINDOW)
+    rows = ["| pick score | successes | 95% interval | IoU | ISC |", "|---|---|---|---|---|"]
+    for name, records in ((f"best {SCORE_WINDOW} x {SCORE_WINDOW} mean (the default)",
+                           results["heldout"]["picktoplace"].records[:shown]),
+                          ("peak (the paper's)", peak_score.records)):
+        s = summarize(records)
+        low, high = wilson_interval(s["successes"], s["episodes"])
+        rows.append(f"| {name} | {s['successes']}/{s['episodes']} | [{low:.2f}, {high:.2f}] | "
+                    f"{s['iou_mean']:.3f} | {s['isc_mean']:.3f} |")
+    display(Markdown("\n".join(rows)))
+else:
+    print("left out (peak_score_runs = 0, no PickToPlace checkpoint, or no held-out task)")
+
+# %% [markdown]
 # ## 9. More demonstrations
 #
 # Recordings cost nothing here, so we can ask what the paper could not: does PickToPlace get better
@@ -354,7 +386,8 @@ if "picktoplace" in checkpoints_used:
 # network is then scored as in section 8 (the place given the demonstrated pick) and in closed loop
 # on the smooth task and on held-out crumpled starts. That is a training run and two evaluations per
 # point, about an hour on two cores, so the course ships the result (`data/evaluations/`) and plots
-# it here.
+# it here. The shipped curve was measured with the paper's peak pick score (`score_window=1`), before
+# the window became the policy's default; the benchmark now records which score each point ran with.
 
 # %%
 import json
@@ -412,11 +445,12 @@ for task in results:
 # %%
 summary = protocol_document(results, {
     "parameters": {"methods": methods, "tasks": tasks, "configurations": configurations, "runs": runs,
-                   "smooth_runs": smooth_runs, "heldout_runs": heldout_runs, "human_pick_runs": human_pick_runs, "diagnostic_actions": diagnostic_actions,
+                   "smooth_runs": smooth_runs, "heldout_runs": heldout_runs, "human_pick_runs": human_pick_runs, "peak_score_runs": peak_score_runs, "diagnostic_actions": diagnostic_actions,
                    "steps": steps, "workers": workers, "seed": seed, "checkpoints": checkpoints_used},
     "wall_s": wall, "paper": PAPER_RESULTS, "first_fold_iou": fold_summary,
     "human_pick": None if human_pick is None else {k: v for k, v in human_pick.to_dict().items() if k != "records"},
     "human_pick_phases": None if human_pick is None else human_pick_rows(human_pick),
+    "peak_score": None if peak_score is None else {k: v for k, v in peak_score.to_dict().items() if k != "records"},
     "place_given_pick": place_summary,
     "demonstrations_curve": None if curve is None else {"path": str(curve_path), "points": curve["points"]},
     "verdicts": {task: compare_learned(results[task], TASK_LABELS[task]) for task in results}})

@@ -165,23 +165,29 @@ def test_every_method_has_a_place_in_the_pools_order():
 
 def test_the_pick_rule_reaches_the_policy_and_the_json(tmp_path, capsys):
     """On the first smooth start the shipped network's best single pick and its best neighbourhood
-    of picks differ (docs/design.md, section 8): a rule that did not reach the policy would give
-    one pick twice. (A fact of the shipped checkpoint: a retrained one may need another start.)"""
+    of picks differ (docs/design.md, section 8), and so do its best picks by the window's mean and
+    by the map's peak (`--score-window 1`): a rule or window that did not reach the policy would
+    give one pick twice. (A fact of the shipped checkpoint: a retrained one may need another start.)"""
     from handfold.cli import main
-    from handfold.policy import PICK_RULES
+    from handfold.policy import PICK_RULES, SCORE_WINDOW
 
     picks = {}
-    for rule in ("exhaustive", "neighbourhood"):
-        out = tmp_path / f"{rule}.json"
+    for rule, window in (("exhaustive", None), ("neighbourhood", None), ("exhaustive", 1)):
+        out = tmp_path / f"{rule}_{window}.json"
         assert main(["evaluate", "--method", "picktoplace", "--task", "smooth", "--runs", "1", "--steps", "1",
-                     "--workers", "1", "--pick-rule", rule, "--json", str(out)]) == 0
+                     "--workers", "1", "--pick-rule", rule, "--json", str(out)]
+                    + ([] if window is None else ["--score-window", str(window)])) == 0
         doc = json.loads(out.read_text())
         assert doc["pick_rule"] == rule and load_evaluation(out).pick_rule == rule
-        picks[rule] = tuple(doc["records"][0]["steps"][1]["action"]["pick_px"])
-    assert picks["exhaustive"] != picks["neighbourhood"]
+        assert doc["score_window"] == load_evaluation(out).score_window == (SCORE_WINDOW if window is None else window)
+        picks[rule, window] = tuple(doc["records"][0]["steps"][1]["action"]["pick_px"])
+    assert picks["exhaustive", None] != picks["neighbourhood", None]
+    assert picks["exhaustive", None] != picks["exhaustive", 1]
     default = evaluate("picktoplace", "smooth", runs=1, steps=1, workers=1, progress=False)
-    assert default.pick_rule == "coarse-to-fine" and tuple(default.records[0].steps[1].action["pick_px"]) == picks["exhaustive"]
-    assert evaluate("random", "smooth", runs=1, steps=1, workers=1, progress=False).pick_rule is None
+    assert default.pick_rule == "coarse-to-fine" and default.score_window == SCORE_WINDOW
+    assert tuple(default.records[0].steps[1].action["pick_px"]) == picks["exhaustive", None]
+    baseline = evaluate("random", "smooth", runs=1, steps=1, workers=1, progress=False)
+    assert baseline.pick_rule is None and baseline.score_window is None
     from handfold.cli import build_parser
 
     for rule in PICK_RULES:  # the CLI offers every rule the policy knows
@@ -219,6 +225,14 @@ def test_bad_inputs_raise_clear_errors(tmp_path):
         evaluate("pickplace", "smooth", runs=1, pick_rule="neighbourhood")
     with pytest.raises(ValueError, match="pick rule must be one of"):
         evaluate_protocol(["random"], ["smooth"], runs=1, pick_rule="best")
+    with pytest.raises(ValueError, match="odd integer"):
+        EpisodeSpec("picktoplace", "smooth", score_window=4)
+    with pytest.raises(ValueError, match="method 'random' has none"):
+        EpisodeSpec("random", "smooth", score_window=9)
+    with pytest.raises(ValueError, match="method 'pickplace' has none"):
+        evaluate("pickplace", "smooth", runs=1, score_window=9)
+    with pytest.raises(ValueError, match="odd integer"):
+        evaluate_protocol(["random"], ["smooth"], runs=1, score_window=0)
 
 
 # ------------------------------------------------ success counts, tables

@@ -15,7 +15,7 @@ CI_PARAMETERS: dict[str, dict] = {
     "03_pick_conditioned_training.ipynb": {"max_episodes": 2, "validation": 1, "augment_factor": 2, "steps": 20,
                                            "width": 4, "depth": 2, "validate_every": 10, "validation_samples": 2},
     "04_baseline_comparison.ipynb": {"configurations": [0], "runs": 1, "smooth_runs": 1, "heldout_runs": 1, "steps": 3,
-                                     "human_pick_runs": 1, "diagnostic_actions": 2},
+                                     "human_pick_runs": 1, "peak_score_runs": 1, "diagnostic_actions": 2},
     "05_robot_deployment.ipynb": {"steps": 2, "calibration_grid": 4, "compare_world": False},
 }
 
@@ -180,6 +180,11 @@ def _check_baseline_comparison(doc: dict, params: dict, out: Path) -> None:
         assert all(row["episodes"] == runs[e.task] for row in doc["tables"][e.task]
                    if row["method"] == e.method and row["configuration"] == "mean")
     assert doc["human_pick"]["episodes"] == params["human_pick_runs"] * len(params["configurations"])
+    from handfold.policy import PEAK_WINDOW, SCORE_WINDOW
+
+    peak = doc["peak_score"]  # the same held-out starts with the paper's pick score
+    assert (peak["task"], peak["episodes"], peak["score_window"]) == ("heldout", params["peak_score_runs"], PEAK_WINDOW)
+    assert [e.score_window for e in evaluations if e.method == "picktoplace"] == [SCORE_WINDOW] * len(tasks)
     assert set(doc["first_fold_iou"]) == {"picktoplace", "pickplace"}
     assert all(len(v) == max(params["runs"], 3) and all(0 < x <= 1 for x in v) for v in doc["first_fold_iou"].values())
 

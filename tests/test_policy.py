@@ -7,8 +7,9 @@ import pytest
 import torch
 
 from handfold.models import ModelConfig, PickPlace, build_model, load_checkpoint
-from handfold.policy import (CoarseToFineSearch, ExhaustiveSearch, NeighbourhoodSearch, PickPlacePolicy, PickToPlacePolicy,
-                             candidate_picks, make_policy, naive_decide, neighbourhood_mean)
+from handfold.policy import (SCORE_WINDOW, CoarseToFineSearch, ExhaustiveSearch, NeighbourhoodSearch, PickPlacePolicy,
+                             PickToPlacePolicy, candidate_picks, make_policy, naive_decide, neighbourhood_mean,
+                             pick_score)
 
 
 def _random_model(seed, skips=False):
@@ -47,7 +48,46 @@ def test_decision_covers_every_mask_pixel():
     assert np.array_equal(np.isfinite(d.pick_scores), mask)
     assert mask[d.pick[1], d.pick[0]]
     assert d.score == pytest.approx(float(np.nanmax(d.pick_scores)))
-    assert d.place_map.shape == (64, 64) and d.place_map.max() == pytest.approx(d.score)
+    assert d.place_map.shape == (64, 64) and _best_window_mean(d.place_map, SCORE_WINDOW) == pytest.approx(d.score)
+    assert d.place_map[d.place[1], d.place[0]] == d.place_map.max()  # the place: the map's argmax
+    peak = PickToPlacePolicy(model, ExhaustiveSearch(), score_window=1).decide(depth, mask)
+    assert peak.place_map.max() == pytest.approx(peak.score)  # the paper's rule: the map's peak
+    assert peak.place_map[peak.place[1], peak.place[0]] == peak.place_map.max()
+
+
+def _window_means(probabilities: np.ndarray, window: int) -> np.ndarray:
+    """Each pixel's mean over the window x window square centred on it, zero outside (plain numpy)."""
+    r = window // 2
+    padded = np.pad(np.asarray(probabilities, np.float64), r)
+    h, w = probabilities.shape
+    return np.array([[padded[y:y + window, x:x + window].mean() for x in range(w)] for y in range(h)])
+
+
+def _best_window_mean(probabilities: np.ndarray, window: int) -> float:
+    return float(_window_means(probabilities, window).max())
+
+
+def test_a_pick_scores_the_probability_near_its_place_not_one_pixel():
+    """A lone bright pixel beats a broad blob on the map's peak, and the blob wins on the window's
+    mean: what the default score window is for. The window is zero-padded at the image's border."""
+    yy, xx = np.mgrid[0:64, 0:64]
+    blob = 0.6 * np.exp(-((xx - 30) ** 2 + (yy - 20) ** 2) / (2 * 2.0 ** 2))
+    spike = np.full((64, 64), 1e-4)
+    spike[40, 12] = 0.9
+    corner = np.full((64, 64), 1e-4)
+    corner[0:2, 0:2] = 0.5
+    probabilities = torch.tensor(np.stack([blob, spike, corner]), dtype=torch.float32)
+    logits = torch.logit(probabilities)
+    peak = pick_score(logits, 1)
+    assert torch.argmax(peak) == 1 and torch.allclose(peak, logits.flatten(1).amax(1))
+    windowed = torch.sigmoid(pick_score(logits, 9))
+    assert torch.argmax(windowed) == 0
+    for k in range(3):
+        assert float(windowed[k]) == pytest.approx(_best_window_mean(probabilities[k].numpy(), 9), rel=1e-5)
+    assert float(windowed[2]) == pytest.approx((4 * 0.5 + 77 * 1e-4) / 81, rel=1e-4)  # padding counts as zero
+    for bad in (0, 2, -3, True, 3.0):
+        with pytest.raises(ValueError, match="odd integer"):
+            pick_score(logits, bad)
 
 
 def _box_problem(seed: int):
@@ -328,7 +368,7 @@ def test_place_given_a_pick_is_that_picks_row_of_the_exhaustive_search():
     elsewhere = policy.place_given(depth, other + 0.3, mask)  # continuous pixels are rounded
     assert np.array_equal(elsewhere.pick, other)
     assert elsewhere.score == pytest.approx(float(full.pick_scores[other[1], other[0]]), rel=1e-5)
-    assert elsewhere.place_map.max() == pytest.approx(elsewhere.score)
+    assert _best_window_mean(elsewhere.place_map, SCORE_WINDOW) == pytest.approx(elsewhere.score, rel=1e-5)
     off = np.argwhere(~mask)[0][::-1]
     with pytest.raises(ValueError, match="off the cloth"):
         policy.place_given(depth, off, mask)

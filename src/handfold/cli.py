@@ -339,14 +339,14 @@ def _evaluate(args: argparse.Namespace) -> int:
     try:
         evaluation = evaluate(args.method, args.task, runs=args.runs, configurations=args.configurations,
                               steps=args.steps, seed=args.seed, checkpoint=args.checkpoint, workers=args.workers,
-                              pick_rule=args.pick_rule)
+                              pick_rule=args.pick_rule, score_window=args.score_window)
     except (CheckpointError, ValueError, OSError) as err:
         print(f"handfold evaluate: {err}", file=sys.stderr)
         return 2
     summary = evaluation.to_dict()
     rc = _save_or_keep("evaluate", args.json, lambda path: save_evaluation(path, evaluation), summary) if args.json else 0
-    print(json.dumps({k: summary[k] for k in ("task", "method", "pick_rule", "episodes", "successes", "success_rate",
-                                               "success_interval_95", "iou_mean", "isc_mean")}))
+    print(json.dumps({k: summary[k] for k in ("task", "method", "pick_rule", "score_window", "episodes", "successes",
+                                               "success_rate", "success_interval_95", "iou_mean", "isc_mean")}))
     return rc
 
 
@@ -542,6 +542,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--pick-rule", choices=["coarse-to-fine", "neighbourhood", "exhaustive"],
                    help="picktoplace: the best pick found coarse-to-fine (the default), the pick whose 5x5 "
                         "neighbourhood scores best, or every pick scored and the best taken")
+    p.add_argument("--score-window", type=_COUNT,
+                   help="picktoplace: a pick scores its place map's best mean probability over this odd square "
+                        "(default 9; 1: the map's peak, the paper's rule)")
     p.add_argument("--json", help="write the evaluation (summary and every episode's record) to this file")
     p.set_defaults(func=_evaluate)
     p = sub.add_parser("ablate", help="build, train and evaluate ablations of the shipped PickToPlace")

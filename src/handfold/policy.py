@@ -6,12 +6,14 @@ observation pixels, with the maps behind them); `act` observes a camera frame, d
 the decision to camera pixels, table points and the paper's grasp width (`PolicyAction`, built
 by `policy_action` alone). The evaluation and the robot loop run any `Policy` the same way.
 
-- `PickToPlacePolicy` scores picks on the cloth mask: a pick's score is the maximum probability
-  of the place map the network gives for it, and the policy returns the best pick and its argmax
-  place. Which picks it scores is a search strategy plugged into it: `ExhaustiveSearch` is the
-  reference ("score every pick, take the best"; the paper's code scored every 2nd mask pixel,
-  `stride` 2), `CoarseToFineSearch` (the default) scores fewer picks and may screen them in
-  bfloat16, and returns a float32-exact local maximum. `NeighbourhoodSearch` takes the pick whose
+- `PickToPlacePolicy` scores picks on the cloth mask: a pick's score is the place probability the
+  network gives it, averaged over the `score_window` x `score_window` square of its place map where
+  that average is highest (window 1: the map's peak, the paper's rule), and the policy returns the
+  best pick and its place map's argmax. Which picks it scores is a
+  search strategy plugged into it: `ExhaustiveSearch` is the reference ("score every pick, take
+  the best"; the paper's code scored every 2nd mask pixel, `stride` 2), `CoarseToFineSearch` (the
+  default) scores fewer picks and may screen them in bfloat16, and returns a float32-exact local
+  maximum. `NeighbourhoodSearch` takes the pick whose
   neighbourhood scores best instead of the best single pick (measured against it in
   docs/design.md, section 8). `benchmarks/policy_latency.py` measures how fast each is and how
   often it agrees with its exhaustive version; `naive_decide` (one pick at a time through the
@@ -20,7 +22,13 @@ by `policy_action` alone). The evaluation and the robot loop run any `Policy` th
   independently.
 - `RandomPolicy` is the floor: a random pick on the cloth, a random place in the workspace.
 
-Ranking uses the max *logit* (sigmoid is monotonic, and logits do not saturate to ties at 1.0).
+Ranking uses *logits* (sigmoid is monotonic, and logits do not saturate to ties at 1.0): with
+window 1 the map's max logit, with a wider window the logit of the window's mean probability.
+
+Why a window (`SCORE_WINDOW`, 9 by default): a place map's peak rewards a sharp place more than a
+likely pick. A short pull's place is sharper than a fold's across the cloth, and a lone pixel can
+spike; the mean over a 9 x 9 square (the 2-pixel Gaussian of a demonstrated place lies within
+it) counts the probability near the place instead (measured in docs/design.md, section 8).
 """
 
 from __future__ import annotations
@@ -44,9 +52,9 @@ class Decision:
     """One pick-and-place choice in 64x64 observation pixels (x, y) = (column, row)."""
 
     pick: np.ndarray  # (2,) int
-    place: np.ndarray  # (2,) int
-    score: float  # max place probability of the chosen pick
-    pick_scores: np.ndarray  # (64, 64) float32: each scored pick's max place probability, NaN elsewhere
+    place: np.ndarray  # (2,) int: the argmax of the chosen pick's place map
+    score: float  # the chosen pick's score: its place map's best window mean (`pick_score`)
+    pick_scores: np.ndarray  # (64, 64) float32: each scored pick's score, NaN elsewhere
     # (for the Pick+Place baseline: its pick map's probabilities)
     place_map: np.ndarray  # (64, 64) float32: place probabilities of the chosen pick
 
@@ -153,15 +161,48 @@ def _decision(picks: np.ndarray, best_logits: torch.Tensor, chosen_logits: torch
     scores = np.full((size, size), np.nan, np.float32)
     scores[picks[:, 1], picks[:, 0]] = torch.sigmoid(best_logits).cpu().numpy()
     place_map = torch.sigmoid(chosen_logits).cpu().numpy().astype(np.float32)
-    flat = int(np.argmax(chosen_logits.cpu().numpy()))
+    flat = int(torch.argmax(chosen_logits))
     place = np.array([flat % size, flat // size], dtype=np.int64)
     return Decision(pick=picks[k].copy(), place=place, score=float(scores[picks[k, 1], picks[k, 0]]),
                     pick_scores=scores, place_map=place_map)
 
 
-def naive_decide(model: PickToPlace, observation, mask=None, stride: int = 1) -> Decision:
+#: The side (pixels) of the square of place probabilities a pick's score averages (`pick_score`).
+SCORE_WINDOW = 9
+#: The window of the paper's rule: a pick scores its place map's peak.
+PEAK_WINDOW = 1
+
+
+def check_score_window(window: int) -> int:
+    """`window` if it is an odd integer >= 1 (a square centred on a pixel); a ValueError otherwise."""
+    if not (isinstance(window, (int, np.integer)) and not isinstance(window, bool) and window >= 1
+            and window % 2 == 1):
+        raise ValueError(f"score window must be an odd integer >= 1 (1: the place map's peak), got {window!r}")
+    return int(window)
+
+
+def window_means(logits: torch.Tensor, window: int = SCORE_WINDOW) -> torch.Tensor:
+    """Place logits (n, H, W) as the maps a pick is scored and placed on: with `window` 1 the logits
+    themselves; otherwise each pixel's mean place probability over the `window` x `window` square
+    centred on it (zero outside the image)."""
+    window = check_score_window(window)
+    if window == 1:
+        return logits
+    return torch.nn.functional.avg_pool2d(torch.sigmoid(logits)[:, None], window, stride=1, padding=window // 2)[:, 0]
+
+
+def pick_score(logits: torch.Tensor, window: int = SCORE_WINDOW) -> torch.Tensor:
+    """The score of each pick from its place logits (n, H, W), as a logit: with `window` 1 the map's
+    max logit; otherwise the logit of the best mean place probability over a `window` x `window`
+    square (`window_means`), so a pick scores the probability near its place, not one pixel's."""
+    best = window_means(logits, window).flatten(1).amax(dim=1)
+    return best if window == 1 else torch.logit(best.double(), eps=1e-12).float()
+
+
+def naive_decide(model: PickToPlace, observation, mask=None, stride: int = 1,
+                 score_window: int = SCORE_WINDOW) -> Decision:
     """Reference evaluation: one forward pass per candidate pick (every `stride`-th), full network,
-    no batching. The batched policies are tested against it."""
+    no batching, each pick scored by `pick_score`. The batched policies are tested against it."""
     depth, mask = _as_inputs(observation, mask)
     size, sigma = model.config.image_size, model.config.sigma
     picks = candidate_picks(mask, stride)
@@ -173,7 +214,7 @@ def naive_decide(model: PickToPlace, observation, mask=None, stride: int = 1) ->
         for p in picks:
             pick_map = torch.from_numpy(gaussian_heatmaps(p[None].astype(np.float64), size, sigma))[None].to(device)
             logits = model(obs, pick_map)[0, 0]
-            best.append(logits.max())
+            best.append(pick_score(logits[None], score_window)[0])
             maps.append(logits)
     best_t = torch.stack(best)
     k = int(torch.argmax(best_t))
@@ -192,7 +233,8 @@ def bfloat16_is_fast(device: torch.device) -> bool:
 
 
 class PickScorer:
-    """PickToPlace's network on one observation: the max place logit of any set of candidate picks.
+    """PickToPlace's network on one observation: the score (`pick_score` over `score_window`) of
+    any set of candidate picks.
 
     Candidates go through the network `batch_size` at a time, in channels_last memory format (on
     CPU this gives bit-for-bit the logits of one-at-a-time evaluation; the tests check the same pick
@@ -200,8 +242,9 @@ class PickScorer:
     """
 
     def __init__(self, model: PickToPlace, depth: np.ndarray, batch_size: int = 32,
-                 channels_last: bool = True) -> None:
+                 channels_last: bool = True, score_window: int = SCORE_WINDOW) -> None:
         self.model = model
+        self.score_window = check_score_window(score_window)
         self.device = next(model.parameters()).device
         self.size = model.config.image_size
         self.batch_size = int(batch_size)
@@ -209,8 +252,8 @@ class PickScorer:
         self.obs = torch.from_numpy(np.asarray(depth, dtype=np.float32))[None, None].to(self.device)
 
     def score(self, picks: np.ndarray, bfloat16: bool = False) -> tuple[torch.Tensor, int, torch.Tensor]:
-        """Max place logit of each pick, the index of the first best, and that pick's logit map
-        (float32 logits; with `bfloat16`, computed under bfloat16 autocast)."""
+        """The score of each pick (a logit, `pick_score`), the index of the first best, and that
+        pick's logit map (float32 logits; with `bfloat16`, computed under bfloat16 autocast)."""
         size, sigma = self.size, self.model.config.sigma
         parts, chosen, best_value, best_index = [], None, -np.inf, 0
         for start in range(0, len(picks), self.batch_size):
@@ -221,7 +264,7 @@ class PickScorer:
                 x = x.contiguous(memory_format=torch.channels_last)
             with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=bfloat16):
                 logits = self.model.body(x)[:, 0].float()  # (n, H, W): the network on its 2-channel input
-            top = logits.flatten(1).amax(dim=1)
+            top = pick_score(logits, self.score_window)
             parts.append(top)
             j = int(torch.argmax(top))
             if float(top[j]) > best_value:  # strict: the first maximum wins, as torch.argmax
@@ -475,14 +518,15 @@ class PickToPlacePolicy:
 
     `search` is the strategy that chooses which picks to score and which to take
     (`CoarseToFineSearch()` by default, `ExhaustiveSearch()` for the reference,
-    `NeighbourhoodSearch()` for the best neighbourhood of picks).
+    `NeighbourhoodSearch()` for the best neighbourhood of picks); `score_window` is the square a
+    pick's score averages its place probabilities over (`pick_score`; 1: the paper's peak).
     `batch_size` picks go through the network at once; `channels_last` (default) halves the CPU
     time. Small batches beat large ones on a 2-core CPU (the activations stay in cache;
     docs/design.md, section 8); on a GPU, pass a larger batch. The device is the model's.
     """
 
     def __init__(self, model: PickToPlace, search: PickSearch | None = None, batch_size: int = 32,
-                 channels_last: bool = True) -> None:
+                 channels_last: bool = True, score_window: int = SCORE_WINDOW) -> None:
         if not isinstance(model, PickToPlace):
             raise TypeError(f"PickToPlacePolicy needs a PickToPlace network, got {type(model).__name__}")
         if int(batch_size) < 1:
@@ -493,6 +537,7 @@ class PickToPlacePolicy:
         self.search: PickSearch = pick_search(DEFAULT_PICK_RULE) if search is None else search
         self.batch_size = int(batch_size)
         self.channels_last = bool(channels_last)
+        self.score_window = check_score_window(score_window)
         self.device = next(model.parameters()).device
 
     @property
@@ -503,7 +548,7 @@ class PickToPlacePolicy:
         depth, mask = _as_inputs(observation, mask)
         if depth.shape != (self.size, self.size):
             raise ValueError(f"observation must be {self.size}x{self.size}, got {depth.shape}")
-        return PickScorer(self.model, depth, self.batch_size, self.channels_last), mask
+        return PickScorer(self.model, depth, self.batch_size, self.channels_last, self.score_window), mask
 
     def decide(self, observation: Observation | np.ndarray, mask: np.ndarray | None = None,
                search: PickSearch | None = None) -> Decision:
@@ -630,11 +675,14 @@ def pick_search(rule: str) -> PickSearch:
     return searches[check_pick_rule(rule)]()
 
 
-def make_policy(model: PickToPlace | PickPlace, search: PickSearch | None = None) -> Policy:
-    """The policy that goes with `model`'s architecture; `search` is a PickToPlace network's search
-    strategy (a Pick+Place network has none: a TypeError if one is given)."""
+def make_policy(model: PickToPlace | PickPlace, search: PickSearch | None = None,
+                score_window: int | None = None) -> Policy:
+    """The policy that goes with `model`'s architecture; `search` and `score_window` are a
+    PickToPlace network's search strategy and pick score (None: the defaults; a Pick+Place network
+    has neither: a TypeError if one is given)."""
     if isinstance(model, PickPlace):
-        if search is not None:
-            raise TypeError("a Pick+Place network reads its pick off its pick map: it takes no search strategy")
+        if search is not None or score_window is not None:
+            raise TypeError("a Pick+Place network reads its pick off its pick map: it takes no search strategy "
+                            "or score window")
         return PickPlacePolicy(model)
-    return PickToPlacePolicy(model, search)
+    return PickToPlacePolicy(model, search, score_window=SCORE_WINDOW if score_window is None else score_window)

@@ -82,10 +82,12 @@ def resolve_checkpoint(method: str, checkpoint: str | Path | None = None) -> str
     return str(path)
 
 
-def load_policy(method: str, checkpoint: str | Path, pick_rule: str | None = None):
+def load_policy(method: str, checkpoint: str | Path, pick_rule: str | None = None,
+                score_window: int | None = None):
     """The `handfold.policy` policy of a learned method, from its checkpoint (on the CPU); a
     PickToPlace network picks by `pick_rule` (one of `handfold.policy.PICK_RULES`; default the
-    policy's own, coarse-to-fine)."""
+    policy's own, coarse-to-fine) with picks scored over `score_window` (`handfold.policy.pick_score`;
+    default `handfold.policy.SCORE_WINDOW`)."""
     from ..models import load_checkpoint
     from ..policy import make_policy, pick_search
 
@@ -93,9 +95,11 @@ def load_policy(method: str, checkpoint: str | Path, pick_rule: str | None = Non
         raise ValueError(f"method {method!r} is not a learned policy; learned methods: {', '.join(LEARNED_METHODS)}")
     if pick_rule is not None and LEARNED_METHODS[method] != "picktoplace":
         raise ValueError(f"method {method!r} reads its pick off a pick map: it has no pick rule to choose")
+    if score_window is not None and LEARNED_METHODS[method] != "picktoplace":
+        raise ValueError(f"method {method!r} reads its pick off a pick map: it has no score window to choose")
     search = None if pick_rule is None else pick_search(pick_rule)
     model, _ = load_checkpoint(checkpoint, LEARNED_METHODS[method])
-    return make_policy(model, search)
+    return make_policy(model, search, score_window)
 
 
 def _on_table(world: ClothWorld, xy: np.ndarray) -> tuple[np.ndarray, bool]:
@@ -222,9 +226,9 @@ class HumanPickActor:
 
 
 def make_actor(method: str, world: ClothWorld, seed: int, max_actions: int, checkpoint: str | None = None,
-               pick_rule: str | None = None) -> Actor:
+               pick_rule: str | None = None, score_window: int | None = None) -> Actor:
     """The actor of `method` for one episode on `world` (seeded; `checkpoint` for learned methods,
-    `pick_rule` for picktoplace: see `load_policy`)."""
+    `pick_rule` and `score_window` for picktoplace: see `load_policy`)."""
     check_method(method)
     if method == "human":
         return HumanActor(world, seed, max_actions)
@@ -238,4 +242,4 @@ def make_actor(method: str, world: ClothWorld, seed: int, max_actions: int, chec
         raise ValueError(f"method {method!r} needs a checkpoint (see resolve_checkpoint)")
     if method == "human_pick":
         return HumanPickActor(world, seed, max_actions, load_policy(method, checkpoint))
-    return PolicyActor(load_policy(method, checkpoint, pick_rule))
+    return PolicyActor(load_policy(method, checkpoint, pick_rule, score_window))

@@ -112,7 +112,8 @@ class EpisodeSpec:
 
     `checkpoint` is the learned method's checkpoint file (see `resolve_checkpoint`); `keep_images`
     keeps RGB snapshots of the initial and the best-IoU state (not saved to JSON); `pick_rule`
-    (picktoplace only) names the policy's pick rule (`handfold.policy.PICK_RULES`; None: its default).
+    (picktoplace only) names the policy's pick rule (`handfold.policy.PICK_RULES`; None: its default)
+    and `score_window` its pick score's window (`handfold.policy.pick_score`; None: its default).
     """
 
     method: str
@@ -124,6 +125,7 @@ class EpisodeSpec:
     checkpoint: str | None = None
     keep_images: bool = False
     pick_rule: str | None = None
+    score_window: int | None = None
 
     def __post_init__(self) -> None:
         check_method(self.method)
@@ -133,6 +135,12 @@ class EpisodeSpec:
             if self.method != "picktoplace":
                 raise ValueError(f"a pick rule is PickToPlace's; method {self.method!r} has none")
             check_pick_rule(self.pick_rule)
+        if self.score_window is not None:
+            from ..policy import check_score_window
+
+            if self.method != "picktoplace":
+                raise ValueError(f"a score window is PickToPlace's; method {self.method!r} has none")
+            check_score_window(self.score_window)
         if self.configuration not in task_configurations(self.task):
             raise ValueError(f"task {self.task!r} has configurations {list(task_configurations(self.task))}, "
                              f"got {self.configuration!r}")
@@ -242,7 +250,7 @@ def run_episode(spec: EpisodeSpec) -> EpisodeRecord:
     seed = spec.episode_seed
     world = ClothWorld(seed=seed)
     world.set_state(initial_state(world, spec.task, spec.configuration, spec.run))
-    actor = make_actor(spec.method, world, seed, spec.steps, spec.checkpoint, spec.pick_rule)
+    actor = make_actor(spec.method, world, seed, spec.steps, spec.checkpoint, spec.pick_rule, spec.score_window)
     steps: list[StepRecord] = []
     images: dict[str, np.ndarray] = {}
 
@@ -380,6 +388,7 @@ class Evaluation:
     checkpoint_sha256: str | None = None
     pool_wall_s: float = 0.0  # wall time of the pool of workers that ran these (and other) episodes
     pick_rule: str | None = None  # PickToPlace's pick rule (None: another method, or a file that did not record it)
+    score_window: int | None = None  # PickToPlace's pick score window (None: another method, or not recorded)
 
     @property
     def label(self) -> str:
@@ -419,7 +428,8 @@ class Evaluation:
         return {"format": FORMAT, "version": VERSION, "task": self.task, "method": self.method,
                 "label": self.label, "runs": self.runs, "configurations": list(self.configurations),
                 "steps": self.steps, "seed": self.seed, "checkpoint": self.checkpoint,
-                "checkpoint_sha256": self.checkpoint_sha256, "pick_rule": self.pick_rule, **summarize(self.records),
+                "checkpoint_sha256": self.checkpoint_sha256, "pick_rule": self.pick_rule,
+                "score_window": self.score_window, **summarize(self.records),
                 "per_configuration": self.per_configuration(), "records": [r.to_dict() for r in self.records],
                 "timing": {"pool_wall_s": self.pool_wall_s, "episode_wall_s": [r.wall_s for r in self.records]}}
 
@@ -433,21 +443,22 @@ class Evaluation:
         return Evaluation(data["method"], data["task"], records, int(data["runs"]), tuple(data["configurations"]),
                           int(data["steps"]), int(data["seed"]), data.get("checkpoint"),
                           data.get("checkpoint_sha256"), float(data.get("timing", {}).get("pool_wall_s", 0.0)),
-                          data.get("pick_rule"))
+                          data.get("pick_rule"), data.get("score_window"))
 
 
 def episode_specs(method: str, task: str, runs: int = DEFAULT_RUNS, configurations: Sequence[int] | None = None,
                   steps: int = DEFAULT_STEPS, seed: int = 0, checkpoint: str | None = None,
-                  keep_images: bool = False, pick_rule: str | None = None) -> list[EpisodeSpec]:
+                  keep_images: bool = False, pick_rule: str | None = None,
+                  score_window: int | None = None) -> list[EpisodeSpec]:
     """The episodes of one method on one task: every configuration (default: all of the task's) x
-    `runs` runs (`pick_rule`: see `EpisodeSpec`)."""
+    `runs` runs (`pick_rule`, `score_window`: see `EpisodeSpec`)."""
     check_method(method)
     configurations = task_configurations(task) if configurations is None else tuple(configurations)
     if not configurations:
         raise ValueError("configurations must name at least one initial configuration")
     if not (isinstance(runs, (int, np.integer)) and runs >= 1):
         raise ValueError(f"runs must be an integer >= 1, got {runs!r}")
-    return [EpisodeSpec(method, task, int(c), r, steps, seed, checkpoint, keep_images, pick_rule)
+    return [EpisodeSpec(method, task, int(c), r, steps, seed, checkpoint, keep_images, pick_rule, score_window)
             for c in configurations for r in range(runs)]
 
 
@@ -456,7 +467,8 @@ def evaluate_protocol(methods: Sequence[str] = PAPER_METHODS, tasks: Sequence[st
                       configurations: Sequence[int] | None = None, steps: int = DEFAULT_STEPS, seed: int = 0,
                       checkpoints: dict[str, str | Path] | None = None, workers: int | None = None,
                       progress: bool = True, keep_images: bool = False,
-                      pick_rule: str | None = None) -> dict[str, dict[str, Evaluation]]:
+                      pick_rule: str | None = None,
+                      score_window: int | None = None) -> dict[str, dict[str, Evaluation]]:
     """Every method on every task, all episodes in one pool of workers; task -> method -> Evaluation.
 
     `methods` default to the paper's (`PAPER_METHODS`); the diagnostic ``human_pick`` is run when named.
@@ -466,7 +478,8 @@ def evaluate_protocol(methods: Sequence[str] = PAPER_METHODS, tasks: Sequence[st
     interval). `configurations` restricts the full task's configurations (the others have only 0);
     `checkpoints` maps learned methods to checkpoint files (default: the shipped ones in
     data/checkpoints/). Checkpoints are checked before any episode starts. `pick_rule` is
-    PickToPlace's (`handfold.policy.PICK_RULES`; None: the policy's default); other methods ignore it.
+    PickToPlace's (`handfold.policy.PICK_RULES`; None: the policy's default), and so is `score_window`
+    (`handfold.policy.pick_score`; None: the policy's default); other methods ignore them.
     """
     methods = [check_method(m) for m in methods]
     tasks = [check_task(t) for t in tasks]
@@ -474,6 +487,10 @@ def evaluate_protocol(methods: Sequence[str] = PAPER_METHODS, tasks: Sequence[st
         from ..policy import check_pick_rule
 
         check_pick_rule(pick_rule)
+    if score_window is not None:
+        from ..policy import check_score_window
+
+        check_score_window(score_window)
     if not methods or not tasks:
         raise ValueError("give at least one method and one task")
     if isinstance(runs, Mapping):
@@ -496,8 +513,9 @@ def evaluate_protocol(methods: Sequence[str] = PAPER_METHODS, tasks: Sequence[st
         if configurations is not None and task == "full":
             configs = tuple(configurations)
         for method in methods:
-            rule = pick_rule if method == "picktoplace" else None
-            specs = episode_specs(method, task, runs_of[task], configs, steps, seed, absolute[method], keep_images, rule)
+            rule, window = (pick_rule, score_window) if method == "picktoplace" else (None, None)
+            specs = episode_specs(method, task, runs_of[task], configs, steps, seed, absolute[method], keep_images,
+                                  rule, window)
             plan.append((task, method, configs, specs))
     started = time.perf_counter()
     records = run_episodes([s for *_, specs in plan for s in specs], workers, progress)
@@ -509,23 +527,26 @@ def evaluate_protocol(methods: Sequence[str] = PAPER_METHODS, tasks: Sequence[st
         position += len(specs)
         out[task][method] = Evaluation(method, task, mine, runs_of[task], configs, steps, seed, resolved[method],
                                        _sha256(resolved[method]) if resolved[method] else None, wall,
-                                       _pick_rule(method, pick_rule))
+                                       _pick_rule(method, pick_rule), _score_window(method, score_window))
     return out
 
 
 def evaluate(method: str, task: str, runs: int = DEFAULT_RUNS, configurations: Sequence[int] | None = None,
              steps: int = DEFAULT_STEPS, seed: int = 0, checkpoint: str | Path | None = None,
              workers: int | None = None, progress: bool = True, keep_images: bool = False,
-             pick_rule: str | None = None) -> Evaluation:
-    """One method on one task (see `evaluate_protocol`; a `pick_rule` needs method picktoplace)."""
+             pick_rule: str | None = None, score_window: int | None = None) -> Evaluation:
+    """One method on one task (see `evaluate_protocol`; a `pick_rule` or `score_window` needs method
+    picktoplace)."""
     if pick_rule is not None and method != "picktoplace":
         raise ValueError(f"a pick rule is PickToPlace's; method {method!r} has none")
+    if score_window is not None and method != "picktoplace":
+        raise ValueError(f"a score window is PickToPlace's; method {method!r} has none")
     check_task(task)
     if configurations is not None and task != "full" and tuple(configurations) != (0,):
         raise ValueError(f"the {task} task has the single configuration 0, got {list(configurations)}")
     checkpoints = {method: checkpoint} if checkpoint is not None else None
     result = evaluate_protocol([method], [task], runs, configurations, steps, seed, checkpoints, workers,
-                               progress, keep_images, pick_rule)
+                               progress, keep_images, pick_rule, score_window)
     return result[task][method]
 
 
@@ -538,6 +559,17 @@ def _pick_rule(method: str, rule: str | None) -> str | None:
 
         return DEFAULT_PICK_RULE
     return rule
+
+
+def _score_window(method: str, window: int | None) -> int | None:
+    """The pick score window an evaluation of `method` ran with (PickToPlace's only)."""
+    if method != "picktoplace":
+        return None
+    if window is None:
+        from ..policy import SCORE_WINDOW
+
+        return SCORE_WINDOW
+    return int(window)
 
 
 def save_evaluation(path: str | Path, evaluation: Evaluation) -> Path:
