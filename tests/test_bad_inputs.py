@@ -68,6 +68,8 @@ OPTIONS = [
     (["evaluate", "--method", "random", "--configurations", "7"], "--configurations"),
     (["evaluate", "--method", "random", "--workers", "0"], "--workers"),
     (["evaluate", "--method", "random", "--steps", "nan"], "--steps"),
+    (["evaluate", "--method", "random", "--first-run", "-1"], "--first-run"),
+    (["evaluate", "--method", "random", "--first-run", "2.5"], "--first-run"),
     (["demonstrate", "--seed", "-1"], "--seed"),
     (["demonstrate", "--max-actions", "0"], "--max-actions"),
     (["demonstrate", "--seed", "9" * 400], "--seed"),

@@ -197,6 +197,33 @@ def test_the_pick_rule_reaches_the_policy_and_the_json(tmp_path, capsys):
     capsys.readouterr()
 
 
+def test_first_run_starts_where_the_tables_do_not(tmp_path, capsys):
+    """`--first-run 100` runs held-out starts 100 and 101, the same episodes `EpisodeSpec` gives for
+    runs 100 and 101 and not the tables' runs 0 and 1; the file says where its runs start."""
+    from handfold.cli import main
+
+    out = tmp_path / "tuning.json"
+    assert main(["evaluate", "--method", "random", "--task", "heldout", "--runs", "2", "--first-run", "100",
+                 "--steps", "1", "--workers", "1", "--json", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert [r["run"] for r in doc["records"]] == [100, 101] and doc["first_run"] == 100
+    assert load_evaluation(out).first_run == 100
+    for record in doc["records"]:
+        alone = run_episode(EpisodeSpec("random", "heldout", 0, record["run"], steps=1))
+        assert alone.to_dict() == EpisodeRecord.from_dict(record).to_dict()
+    tables = evaluate("random", "heldout", runs=2, steps=1, workers=1, progress=False)
+    assert [r.run for r in tables.records] == [0, 1] and tables.first_run == 0
+    assert {r.steps[0].coverage for r in tables.records}.isdisjoint(r["initial_coverage"] for r in doc["records"])
+    specs = episode_specs("random", "full", runs=2, first_run=5)
+    assert [(s.configuration, s.run) for s in specs] == [(c, r) for c in (0, 1, 2) for r in (5, 6)]
+    for bad in (-1, True, 1.5):
+        with pytest.raises(ValueError, match="first_run"):
+            episode_specs("random", "smooth", runs=1, first_run=bad)
+    with pytest.raises(ValueError, match="first_run"):
+        evaluate("random", "smooth", runs=1, first_run=-2)
+    capsys.readouterr()
+
+
 # ------------------------------------------------------------ bad inputs
 def test_bad_inputs_raise_clear_errors(tmp_path):
     with pytest.raises(ValueError, match="unknown method 'nope'"):

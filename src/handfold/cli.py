@@ -339,14 +339,15 @@ def _evaluate(args: argparse.Namespace) -> int:
     try:
         evaluation = evaluate(args.method, args.task, runs=args.runs, configurations=args.configurations,
                               steps=args.steps, seed=args.seed, checkpoint=args.checkpoint, workers=args.workers,
-                              pick_rule=args.pick_rule, score_window=args.score_window)
+                              pick_rule=args.pick_rule, score_window=args.score_window, first_run=args.first_run)
     except (CheckpointError, ValueError, OSError) as err:
         print(f"handfold evaluate: {err}", file=sys.stderr)
         return 2
     summary = evaluation.to_dict()
     rc = _save_or_keep("evaluate", args.json, lambda path: save_evaluation(path, evaluation), summary) if args.json else 0
-    print(json.dumps({k: summary[k] for k in ("task", "method", "pick_rule", "score_window", "episodes", "successes",
-                                               "success_rate", "success_interval_95", "iou_mean", "isc_mean")}))
+    print(json.dumps({k: summary[k] for k in ("task", "method", "pick_rule", "score_window", "first_run", "episodes",
+                                               "successes", "success_rate", "success_interval_95", "iou_mean",
+                                               "isc_mean")}))
     return rc
 
 
@@ -422,10 +423,11 @@ def _ablate(args: argparse.Namespace) -> int:
     return run_from_arguments(args)
 
 
-#: argparse types of the options every command shares: a seed (>= 0, what NumPy's generators take)
-#: and a count of things (>= 1)
+#: argparse types of the options every command shares: a seed (>= 0, what NumPy's generators take),
+#: a count of things (>= 1) and an index (>= 0)
 _SEED = option(int, minimum=0)
 _COUNT = option(int, minimum=1)
+_INDEX = option(int, minimum=0)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -532,6 +534,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--task", default="full", help="full (from the crumpled configurations), smooth, or heldout "
                                                   "(each run from its own crumpled seed no demonstration uses)")
     p.add_argument("--runs", type=_COUNT, default=5, help="runs per initial configuration")
+    p.add_argument("--first-run", type=_INDEX, default=0,
+                   help="number of each configuration's first run (default 0, the tables' starts; e.g. 100 for "
+                        "starts no table reports, to tune a rule on)")
     p.add_argument("--configurations", type=int, nargs="+", choices=[0, 1, 2],
                    help="full task: which of 0 1 2 (default all)")
     p.add_argument("--steps", type=_COUNT, default=15, help="actions per episode")

@@ -389,6 +389,7 @@ class Evaluation:
     pool_wall_s: float = 0.0  # wall time of the pool of workers that ran these (and other) episodes
     pick_rule: str | None = None  # PickToPlace's pick rule (None: another method, or a file that did not record it)
     score_window: int | None = None  # PickToPlace's pick score window (None: another method, or not recorded)
+    first_run: int = 0  # the runs are first_run .. first_run + runs - 1 of each configuration
 
     @property
     def label(self) -> str:
@@ -429,7 +430,7 @@ class Evaluation:
                 "label": self.label, "runs": self.runs, "configurations": list(self.configurations),
                 "steps": self.steps, "seed": self.seed, "checkpoint": self.checkpoint,
                 "checkpoint_sha256": self.checkpoint_sha256, "pick_rule": self.pick_rule,
-                "score_window": self.score_window, **summarize(self.records),
+                "score_window": self.score_window, "first_run": self.first_run, **summarize(self.records),
                 "per_configuration": self.per_configuration(), "records": [r.to_dict() for r in self.records],
                 "timing": {"pool_wall_s": self.pool_wall_s, "episode_wall_s": [r.wall_s for r in self.records]}}
 
@@ -443,23 +444,33 @@ class Evaluation:
         return Evaluation(data["method"], data["task"], records, int(data["runs"]), tuple(data["configurations"]),
                           int(data["steps"]), int(data["seed"]), data.get("checkpoint"),
                           data.get("checkpoint_sha256"), float(data.get("timing", {}).get("pool_wall_s", 0.0)),
-                          data.get("pick_rule"), data.get("score_window"))
+                          data.get("pick_rule"), data.get("score_window"), int(data.get("first_run", 0)))
 
 
 def episode_specs(method: str, task: str, runs: int = DEFAULT_RUNS, configurations: Sequence[int] | None = None,
                   steps: int = DEFAULT_STEPS, seed: int = 0, checkpoint: str | None = None,
                   keep_images: bool = False, pick_rule: str | None = None,
-                  score_window: int | None = None) -> list[EpisodeSpec]:
+                  score_window: int | None = None, first_run: int = 0) -> list[EpisodeSpec]:
     """The episodes of one method on one task: every configuration (default: all of the task's) x
-    `runs` runs (`pick_rule`, `score_window`: see `EpisodeSpec`)."""
+    `runs` runs, numbered from `first_run` (`pick_rule`, `score_window`: see `EpisodeSpec`). Runs past
+    the tables' (e.g. held-out runs 100 on) are starts that no table reports, for tuning a rule
+    without looking at the starts it will be judged on."""
     check_method(method)
     configurations = task_configurations(task) if configurations is None else tuple(configurations)
     if not configurations:
         raise ValueError("configurations must name at least one initial configuration")
     if not (isinstance(runs, (int, np.integer)) and runs >= 1):
         raise ValueError(f"runs must be an integer >= 1, got {runs!r}")
+    first = check_first_run(first_run)
     return [EpisodeSpec(method, task, int(c), r, steps, seed, checkpoint, keep_images, pick_rule, score_window)
-            for c in configurations for r in range(runs)]
+            for c in configurations for r in range(first, first + runs)]
+
+
+def check_first_run(first_run: int) -> int:
+    """`first_run` if it is a whole number >= 0 (the number of the first run of each configuration)."""
+    if isinstance(first_run, bool) or not (isinstance(first_run, (int, np.integer)) and first_run >= 0):
+        raise ValueError(f"first_run must be an integer >= 0, got {first_run!r}")
+    return int(first_run)
 
 
 def evaluate_protocol(methods: Sequence[str] = PAPER_METHODS, tasks: Sequence[str] = tuple(TASKS),
@@ -468,7 +479,7 @@ def evaluate_protocol(methods: Sequence[str] = PAPER_METHODS, tasks: Sequence[st
                       checkpoints: dict[str, str | Path] | None = None, workers: int | None = None,
                       progress: bool = True, keep_images: bool = False,
                       pick_rule: str | None = None,
-                      score_window: int | None = None) -> dict[str, dict[str, Evaluation]]:
+                      score_window: int | None = None, first_run: int = 0) -> dict[str, dict[str, Evaluation]]:
     """Every method on every task, all episodes in one pool of workers; task -> method -> Evaluation.
 
     `methods` default to the paper's (`PAPER_METHODS`); the diagnostic ``human_pick`` is run when named.
@@ -479,10 +490,12 @@ def evaluate_protocol(methods: Sequence[str] = PAPER_METHODS, tasks: Sequence[st
     `checkpoints` maps learned methods to checkpoint files (default: the shipped ones in
     data/checkpoints/). Checkpoints are checked before any episode starts. `pick_rule` is
     PickToPlace's (`handfold.policy.PICK_RULES`; None: the policy's default), and so is `score_window`
-    (`handfold.policy.pick_score`; None: the policy's default); other methods ignore them.
+    (`handfold.policy.pick_score`; None: the policy's default); other methods ignore them. Each
+    configuration's runs are numbered from `first_run` (see `episode_specs`).
     """
     methods = [check_method(m) for m in methods]
     tasks = [check_task(t) for t in tasks]
+    first_run = check_first_run(first_run)
     if pick_rule is not None:
         from ..policy import check_pick_rule
 
@@ -515,7 +528,7 @@ def evaluate_protocol(methods: Sequence[str] = PAPER_METHODS, tasks: Sequence[st
         for method in methods:
             rule, window = (pick_rule, score_window) if method == "picktoplace" else (None, None)
             specs = episode_specs(method, task, runs_of[task], configs, steps, seed, absolute[method], keep_images,
-                                  rule, window)
+                                  rule, window, first_run)
             plan.append((task, method, configs, specs))
     started = time.perf_counter()
     records = run_episodes([s for *_, specs in plan for s in specs], workers, progress)
@@ -527,16 +540,16 @@ def evaluate_protocol(methods: Sequence[str] = PAPER_METHODS, tasks: Sequence[st
         position += len(specs)
         out[task][method] = Evaluation(method, task, mine, runs_of[task], configs, steps, seed, resolved[method],
                                        _sha256(resolved[method]) if resolved[method] else None, wall,
-                                       _pick_rule(method, pick_rule), _score_window(method, score_window))
+                                       _pick_rule(method, pick_rule), _score_window(method, score_window), first_run)
     return out
 
 
 def evaluate(method: str, task: str, runs: int = DEFAULT_RUNS, configurations: Sequence[int] | None = None,
              steps: int = DEFAULT_STEPS, seed: int = 0, checkpoint: str | Path | None = None,
              workers: int | None = None, progress: bool = True, keep_images: bool = False,
-             pick_rule: str | None = None, score_window: int | None = None) -> Evaluation:
+             pick_rule: str | None = None, score_window: int | None = None, first_run: int = 0) -> Evaluation:
     """One method on one task (see `evaluate_protocol`; a `pick_rule` or `score_window` needs method
-    picktoplace)."""
+    picktoplace; `first_run` numbers the runs from there)."""
     if pick_rule is not None and method != "picktoplace":
         raise ValueError(f"a pick rule is PickToPlace's; method {method!r} has none")
     if score_window is not None and method != "picktoplace":
@@ -546,7 +559,7 @@ def evaluate(method: str, task: str, runs: int = DEFAULT_RUNS, configurations: S
         raise ValueError(f"the {task} task has the single configuration 0, got {list(configurations)}")
     checkpoints = {method: checkpoint} if checkpoint is not None else None
     result = evaluate_protocol([method], [task], runs, configurations, steps, seed, checkpoints, workers,
-                               progress, keep_images, pick_rule, score_window)
+                               progress, keep_images, pick_rule, score_window, first_run)
     return result[task][method]
 
 
