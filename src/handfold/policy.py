@@ -182,9 +182,9 @@ def check_score_window(window: int) -> int:
 
 
 def window_means(logits: torch.Tensor, window: int = SCORE_WINDOW) -> torch.Tensor:
-    """Place logits (n, H, W) as the maps a pick is scored and placed on: with `window` 1 the logits
-    themselves; otherwise each pixel's mean place probability over the `window` x `window` square
-    centred on it (zero outside the image)."""
+    """Place logits (n, H, W) as the maps a pick's score is read off (the place stays the logits'
+    argmax): with `window` 1 the logits themselves; otherwise each pixel's mean place probability
+    over the `window` x `window` square centred on it (zero outside the image)."""
     window = check_score_window(window)
     if window == 1:
         return logits
