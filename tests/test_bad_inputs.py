@@ -64,6 +64,8 @@ OPTIONS = [
     (["train", "--data", "d", "--out", "x.pt", "--width", "2.5"], "--width"),
     (["train", "--data", "d", "--out", "x.pt", "--batch-size", "-4"], "--batch-size"),
     (["train", "--data", "d", "--out", "x.pt", "--seed", "-1"], "--seed"),
+    (["train", "--data", "d", "--out", "x.pt", "--average", "-0.5"], "--average"),
+    (["train", "--data", "d", "--out", "x.pt", "--lr-schedule", "step"], "--lr-schedule"),
     (["evaluate", "--method", "random", "--runs", "-3"], "--runs"),
     (["evaluate", "--method", "random", "--configurations", "7"], "--configurations"),
     (["evaluate", "--method", "random", "--workers", "0"], "--workers"),
@@ -216,6 +218,11 @@ def test_a_bad_dataset_manifest_is_refused_naming_the_field(name, edit, needle, 
 def test_train_refuses_a_device_torch_does_not_know(tiny_dataset, tmp_path, capsys):
     _refused(["train", "--data", tiny_dataset, "--out", tmp_path / "m.pt", "--device", "banana"], capsys, "banana")
     assert not any(tmp_path.iterdir())
+
+
+def test_train_refuses_a_weight_average_that_never_forgets(tiny_dataset, tmp_path, capsys):
+    _refused(["train", "--data", tiny_dataset, "--out", tmp_path / "m.pt", "--average", "1"], capsys, "average")
+    assert not (tmp_path / "m.pt").exists()
 
 
 def test_a_training_log_with_a_bad_line_names_it_and_a_torn_last_line_is_left_out(tmp_path):

@@ -9,8 +9,8 @@ import pytest
 import torch
 
 from handfold.dataset import AugmentConfig, DatasetConfig, build_dataset, load_dataset
-from handfold.models import CheckpointError, ModelConfig, load_checkpoint
-from handfold.training import TrainConfig, _batch_indices, epoch_pool, fold_samples, run_paths, train
+from handfold.models import CheckpointError, ModelConfig, build_model, load_checkpoint
+from handfold.training import TrainConfig, _batch_indices, averaged_decay, epoch_pool, fold_samples, lr_at, run_paths, train
 
 EPISODES = Path(__file__).resolve().parents[1] / "data" / "episodes"
 TINY = TrainConfig(model=ModelConfig(width=4, depth=2), steps=12, validate_every=6, validation_samples=2,
@@ -155,6 +155,61 @@ def test_fold_repeats_reach_the_training_batches(tiny_dataset, tmp_path, monkeyp
     train(tiny_dataset, tmp_path / "folds.pt", replace(TINY, steps=2, fold_repeats=3), device="cpu", progress=False)
     folds = fold_samples(tiny_dataset)
     assert pools == [len(folds) + 2 * int(folds.sum())] * 2
+
+
+def test_cosine_schedule_anneals_the_updates_and_resumes_exactly(tiny_dataset, tmp_path, monkeypatch):
+    """lr_at halves the rate at mid-run and nears 0 at the end; train() steps with those rates (not
+    the constant one), and a cosine run stopped and resumed gives the uninterrupted run's weights."""
+    cosine = replace(TINY, lr=1e-3, lr_schedule="cosine")
+    assert lr_at(cosine, 0) == pytest.approx(1e-3)
+    assert lr_at(cosine, 6) == pytest.approx(5e-4)
+    assert 0 < lr_at(cosine, 11) < 2e-5
+    assert [lr_at(TINY, s) for s in (0, 6, 11)] == [TINY.lr] * 3
+    with pytest.raises(ValueError, match="lr_schedule"):
+        TrainConfig(lr_schedule="step")
+
+    rates = []
+    original = torch.optim.Adam.step
+
+    def recorded(self, *args, **kwargs):
+        rates.append(self.param_groups[0]["lr"])
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(torch.optim.Adam, "step", recorded)
+    whole = train(tiny_dataset, tmp_path / "a.pt", cosine, device="cpu", progress=False)
+    assert rates == pytest.approx([lr_at(cosine, s) for s in range(cosine.steps)])
+    train(tiny_dataset, tmp_path / "b.pt", cosine, device="cpu", progress=False, stop_after=5)
+    resumed = train(tiny_dataset, tmp_path / "b.pt", cosine, device="cpu", progress=False)
+    assert resumed["final_loss"] == whole["final_loss"]
+    constant = train(tiny_dataset, tmp_path / "c.pt", replace(cosine, lr_schedule="constant"), device="cpu",
+                     progress=False)
+    assert constant["final_loss"] != whole["final_loss"]
+
+
+def test_weight_average_is_what_is_validated_kept_and_resumed(tiny_dataset, tmp_path):
+    """With `average`, the kept checkpoint holds the moving average of the weights (recomputed here
+    from every step's weights), not the last step's; a stopped and resumed run keeps the same average."""
+    config = replace(TINY, lr=1e-3, average=0.9, validate_every=TINY.steps)
+    assert averaged_decay(config, 1) == pytest.approx(2 / 11) and averaged_decay(config, 1000) == 0.9
+    with pytest.raises(ValueError, match="average"):
+        TrainConfig(average=1.0)
+    steps = []
+    for k in range(1, config.steps + 1):
+        train(tiny_dataset, tmp_path / "s.pt", config, device="cpu", progress=False, stop_after=k)
+        steps.append(torch.load(run_paths(tmp_path / "s.pt")["last"], weights_only=True)["state_dict"])
+    expected = build_model(config.model, seed=config.seed).state_dict()  # the initial weights, as train() builds them
+    for k, weights in enumerate(steps, start=1):
+        d = averaged_decay(config, k)
+        expected = {n: d * expected[n] + (1 - d) * weights[n] if weights[n].is_floating_point() else weights[n]
+                    for n in weights}
+    whole = train(tiny_dataset, tmp_path / "w.pt", config, device="cpu", progress=False)
+    kept = torch.load(run_paths(tmp_path / "w.pt")["best"], weights_only=True)["state_dict"]
+    last = torch.load(run_paths(tmp_path / "w.pt")["last"], weights_only=True)["state_dict"]
+    assert all(torch.allclose(kept[n], expected[n], atol=1e-6) for n in kept)
+    assert not all(torch.allclose(kept[n], last[n]) for n in kept)
+    resumed = torch.load(run_paths(tmp_path / "s.pt")["best"], weights_only=True)["state_dict"]
+    assert whole["steps"] == config.steps
+    assert all(torch.equal(kept[n], resumed[n]) for n in kept)
 
 
 def test_pickplace_baseline_trains_with_the_same_loop(tiny_dataset, tmp_path):

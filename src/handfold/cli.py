@@ -312,7 +312,8 @@ def _train(args: argparse.Namespace) -> int:
         if args.edge_negatives:
             options["edge_negatives"] = args.edge_negatives
         config = TrainConfig.for_model(model, steps=args.steps, lr=args.lr, batch_size=args.batch_size,
-                                       fold_repeats=args.fold_repeats,
+                                       fold_repeats=args.fold_repeats, lr_schedule=args.lr_schedule,
+                                       average=args.average,
                                        validate_every=args.validate_every,
                                        validation_samples=args.validation_samples, seed=args.seed,
                                        precision=args.precision, select_on=args.select_on, **options)
@@ -507,6 +508,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="add the whole-view branch at the U-Net's bottleneck (ModelConfig.context): "
                         "every pixel's output sees how the whole cloth lies")
     p.add_argument("--lr", type=option(float, above=0), default=1e-4)
+    p.add_argument("--lr-schedule", default="constant", choices=["constant", "cosine"],
+                   help="constant (the paper's) or cosine: the rate falls from --lr to 0 over --steps")
+    p.add_argument("--average", type=option(float, minimum=0), default=0.0,
+                   help="decay per step of a moving average of the weights, which is then what is validated and "
+                        "kept (e.g. 0.999; default 0: the weights of the step itself)")
     p.add_argument("--batch-size", type=_COUNT, default=16)
     p.add_argument("--validate-every", type=_COUNT, default=500)
     p.add_argument("--validation-samples", type=option(int, minimum=0), default=32, help="validation observations scored (0 = all)")

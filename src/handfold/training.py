@@ -37,8 +37,10 @@ import math
 import sys
 import time
 import warnings
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Iterator
 
 import numpy as np
 import torch
@@ -54,6 +56,8 @@ from .policy import ExhaustiveSearch, Policy, make_policy
 PRECISIONS = ("float32", "bfloat16")
 #: Validation figures a run can select its best checkpoint on (`TrainConfig.select_on`).
 SELECTIONS = ("val_error", "val_place_given_pick")
+#: how the learning rate moves over a run (`TrainConfig.lr_schedule`)
+LR_SCHEDULES = ("constant", "cosine")
 
 
 @dataclass(frozen=True)
@@ -74,6 +78,13 @@ class TrainConfig:
     #: alike within an epoch (a sample's negative draw is seeded by epoch and index), so they weigh
     #: the folds up without adding variety; augmentation already gives each fold 20 views
     fold_repeats: int = 1
+    #: "constant" keeps `lr` throughout (the paper's); "cosine" anneals it from `lr` to 0 over `steps`
+    #: (half a cosine), so that the last steps make small moves and the kept checkpoint is not one
+    #: noisy step of a constant-rate walk (`lr_at`)
+    lr_schedule: str = "constant"
+    #: > 0: validate and keep an exponential moving average of the weights (Polyak averaging) with this
+    #: decay per step, instead of the weights of the step itself (`averaged_decay`); 0 = off
+    average: float = 0.0
     validate_every: int = 500
     validation_stride: int = 2
     validation_samples: int = 32  # validation observations scored (evenly spaced); 0 = all
@@ -93,6 +104,10 @@ class TrainConfig:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
         if not self.lr > 0:
             raise ValueError(f"lr must be positive, got {self.lr}")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(f"lr_schedule must be one of {LR_SCHEDULES}, got {self.lr_schedule!r}")
+        if not 0.0 <= self.average < 1.0:
+            raise ValueError(f"average must lie in [0, 1), got {self.average}")
         if self.precision not in PRECISIONS:
             raise ValueError(f"precision must be one of {PRECISIONS}, got {self.precision!r}")
         if not 0.0 <= self.negative_ratio <= 1.0:
@@ -127,6 +142,43 @@ class TrainConfig:
         data = dict(data)
         data["model"] = ModelConfig.from_dict(data.get("model", {}))
         return TrainConfig(**data)
+
+
+def lr_at(config: TrainConfig, step: int) -> float:
+    """The learning rate of the update that takes a run from `step` to `step` + 1 (a pure function
+    of the step, so a resumed run follows the same schedule)."""
+    if config.lr_schedule == "cosine":
+        return config.lr * 0.5 * (1.0 + math.cos(math.pi * min(step, config.steps) / config.steps))
+    return config.lr
+
+
+def averaged_decay(config: TrainConfig, step: int) -> float:
+    """The weight average's decay after update `step` (1-based): `config.average`, but shorter at the
+    start ((1 + step) / (10 + step)) so that the average does not remember the initial weights."""
+    return min(config.average, (1.0 + step) / (10.0 + step))
+
+
+def _average_into(averaged: dict[str, torch.Tensor], model, decay: float) -> None:
+    with torch.no_grad():
+        for name, value in model.state_dict().items():
+            if value.is_floating_point():
+                averaged[name].mul_(decay).add_(value, alpha=1.0 - decay)
+            else:
+                averaged[name].copy_(value)
+
+
+@contextmanager
+def _weights(model, state: dict[str, torch.Tensor] | None) -> Iterator[None]:
+    """`model` holds `state` inside the block (None: its own weights), and its own weights after it."""
+    if state is None:
+        yield
+        return
+    own = {k: v.detach().clone() for k, v in model.state_dict().items()}
+    model.load_state_dict(state)
+    try:
+        yield
+    finally:
+        model.load_state_dict(own)
 
 
 def run_paths(out: str | Path) -> dict[str, Path]:
@@ -357,6 +409,7 @@ def train(data: str | Path | StoredDataset, out: str | Path, config: TrainConfig
 
     model = build_model(config.model, seed=config.seed).to(device)
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
+    averaged = ({k: v.detach().clone() for k, v in model.state_dict().items()} if config.average > 0 else None)
     step, best_error = 0, math.inf
     data_hash = stored.manifest.get("content_sha256")
     if resume and paths["last"].exists():
@@ -368,6 +421,8 @@ def train(data: str | Path | StoredDataset, out: str | Path, config: TrainConfig
         optimizer.load_state_dict(state["optimizer"])
         # batches do not draw from torch's RNG; restored so that anything random in the model would resume too
         torch.set_rng_state(state["torch_rng"])
+        if averaged is not None:
+            averaged = {k: v.to(device) for k, v in state["averaged"].items()}
         step, best_error = int(state["step"]), float(state["best_error"])
         _trim_log(paths["log"], step)
     elif paths["log"].exists():
@@ -391,8 +446,12 @@ def train(data: str | Path | StoredDataset, out: str | Path, config: TrainConfig
                     loss = _loss(model, batch)
                 optimizer.zero_grad(set_to_none=True)
                 loss.backward()
+                for group in optimizer.param_groups:
+                    group["lr"] = lr_at(config, step)
                 optimizer.step()
                 step += 1
+                if averaged is not None:
+                    _average_into(averaged, model, averaged_decay(config, step))
                 loss_value = float(loss.detach())
                 bar.update(1)
                 bar.set_postfix(loss=f"{loss_value:.4f}")
@@ -400,19 +459,21 @@ def train(data: str | Path | StoredDataset, out: str | Path, config: TrainConfig
                     log.write(json.dumps({"step": step, "loss": loss_value}) + "\n")
                 if step % config.validate_every == 0 or step == config.steps:
                     model.eval()
-                    metrics = validation_error(policy, stored, config.validation_samples)
-                    if config.model.architecture == "picktoplace":
-                        metrics.update(place_given_pick_error(model, stored))
-                    improved = metrics[config.select_on] < best_error
-                    if improved:
-                        best_error = metrics[config.select_on]
-                        save_checkpoint(paths["best"], model, {**extra_common, "step": step, **metrics})
+                    with _weights(model, averaged):
+                        metrics = validation_error(policy, stored, config.validation_samples)
+                        if config.model.architecture == "picktoplace":
+                            metrics.update(place_given_pick_error(model, stored))
+                        improved = metrics[config.select_on] < best_error
+                        if improved:
+                            best_error = metrics[config.select_on]
+                            save_checkpoint(paths["best"], model, {**extra_common, "step": step, **metrics})
                     log.write(json.dumps({"step": step, **metrics, "best": improved}) + "\n")
                 log.flush()
                 if step % config.validate_every == 0 or step == end:
                     save_checkpoint(paths["last"], model, {
                         **extra_common, "optimizer": optimizer.state_dict(), "torch_rng": torch.get_rng_state(),
-                        "step": step, "best_error": best_error})
+                        "step": step, "best_error": best_error,
+                        **({} if averaged is None else {"averaged": averaged})})
     finally:
         log.close()
     # best_val_error: the best value of the figure named by select_on (what chose the kept checkpoint)
