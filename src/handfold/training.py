@@ -12,8 +12,8 @@ writes next to the checkpoint `out`:
 As the paper's code: Adam lr 1e-4, batch 16, BCE with logits against a Gaussian at the place,
 half of each batch a negative pick with an all-zero target (`PickPlaceDataset` makes them),
 validation every `validate_every` steps (the rate constant unless `lr_schedule` is "cosine"; with
-`average`, what is validated and kept is a moving average of the weights). Validation error = mean over validation samples of the
-squared pixel error of the full pick-and-place selection (`PickToPlacePolicy` with
+`average`, what is validated and kept is a moving average of the weights). Validation error = mean
+over validation samples of the squared pixel error of the full pick-and-place selection (`PickToPlacePolicy` with
 `ExhaustiveSearch(validation_stride)`, 2 as the paper): |pick - demonstrated pick|^2 + |place - demonstrated place|^2
 in 64x64 pixels^2. PickToPlace is also scored on its place given the demonstrated pick, over every
 validation sample (`place_given_pick_error`, one forward pass each); `select_on` says which figure
