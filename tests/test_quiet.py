@@ -44,6 +44,30 @@ def test_the_filter_drops_library_noise_and_keeps_everything_else():
                              b"Traceback (most recent call last):\n  a real error\n")
 
 
+SPLIT = r'''
+import os, time
+from handfold.quiet import library_noise_filtered
+with library_noise_filtered():
+    os.write(2, b"INFO: ")
+    time.sleep(0.1)
+    os.write(2, b"\rtracking:   0%|          | 0/170")
+    time.sleep(0.1)
+    os.write(2, b"Created TensorFlow Lite XNNPACK delegate for CPU.")
+    os.write(2, b"\n")
+    os.write(2, b"\rtracking: 100%|##########| 170/170\n")
+    os.write(2, b"INFO: the user's own line\n")
+'''
+
+
+def test_a_bar_drawn_between_tensorflow_lites_prefix_and_message_leaves_no_noise():
+    """As CI once printed it: TensorFlow Lite writes "INFO: " and its message apart, and the first
+    bar update came between them. Neither half may show; a real line starting "INFO: " still does."""
+    result = subprocess.run([sys.executable, "-c", SPLIT], capture_output=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+    assert result.stderr == (b"tracking:   0%|          | 0/170\rtracking: 100%|##########| 170/170\n"
+                             b"INFO: the user's own line\n"), result.stderr
+
+
 LINGERING = r'''
 import os, subprocess, sys, time
 from handfold.quiet import library_noise_filtered

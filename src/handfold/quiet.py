@@ -32,12 +32,15 @@ from typing import Iterator
 
 #: What is dropped from standard error: the info and warning lines MediaPipe 0.10.21 (absl and
 #: glog-style C++ logs), TensorFlow Lite and ipykernel print on every run, with nothing for a user
-#: to do about them. Error (E) and fatal (F) log lines are kept.
+#: to do about them. Error (E) and fatal (F) log lines are kept. TensorFlow Lite writes "INFO: ",
+#: its message and the newline as three writes, so a progress bar's update drawn at the same moment
+#: can split them: the prefix alone (a whole carriage-return part) and the message alone are noise.
 NOISE = re.compile(
     rb"(?:"
     rb"[IW]\d{4} [\d:.]+\s+\d+ [\w./-]+:\d+\] "  # absl / glog C++ log line: W0000 00:00:17.. 123 x.cc:114]
     rb"|WARNING: All log messages before absl::InitializeLog\(\) is called are written to STDERR"
-    rb"|INFO: Created TensorFlow Lite XNNPACK delegate for CPU"
+    rb"|(?:INFO: )?Created TensorFlow Lite XNNPACK delegate for CPU"
+    rb"|^INFO: \Z"
     rb"|\[IPKernelApp\] WARNING \| Kernel is running over TCP without encryption"
     rb").*"
 )
