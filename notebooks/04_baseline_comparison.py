@@ -310,8 +310,13 @@ else:
 # demonstrated pick; we measure how far the predicted place lands from the demonstrated one, and
 # how the pick rule sees that pick (its score, and the share of the cloth's picks scoring higher: a
 # share near 0 means the policy would choose it; well above 0, the network treats it as it was taught
-# to treat the negative picks). The phase is read off the order of the actions: a demonstration's
-# last two are its folds (`handfold.evaluation.diagnostics`). The split into training and held-out
+# to treat the negative picks). The table's columns "own choice" are the network's whole decision on
+# the same view (every cloth pixel scored, as the policy picks): how far its pick lies from the
+# demonstrated one, and the share of actions it answers with the other kind of move (a fold-like move,
+# over `FOLD_MOVE_PX` = 20 px, on a smoothing pull; a shorter one on a fold). The place given the pick
+# can be right while this choice is wrong, and the choice is what the closed loop runs on. The phase
+# is read off the order of the actions: a demonstration's last two are its folds
+# (`handfold.evaluation.diagnostics`). The split into training and held-out
 # actions is the checkpoint's only on the dataset it was trained on; a dataset with another content
 # hash is warned about.
 
@@ -334,7 +339,9 @@ if "picktoplace" in checkpoints_used:
         if ("train", phase) in by and ("validation", phase) in by:
             t, v = by["train", phase], by["validation", phase]
             print(f"{phase:6s}: place within {WITHIN_PX:g} px of the demonstrated one: training {t['within']:.2f}, "
-                  f"held out {v['within']:.2f}; median error {t['place_error_px']:.1f} -> {v['place_error_px']:.1f} px")
+                  f"held out {v['within']:.2f}; median error {t['place_error_px']:.1f} -> {v['place_error_px']:.1f} px; "
+                  f"own choice the other kind of move: training {t['choice_other_kind']:.2f}, "
+                  f"held out {v['choice_other_kind']:.2f}")
 
 # %% [markdown]
 # How to read it. Training rows show what the network fitted; validation rows, demonstrations it

@@ -11,7 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from handfold.evaluation import (PAPER_METHODS, PAPER_RESULTS, EpisodeRecord, EpisodeSpec, Evaluation,  # noqa: E402
+from handfold.evaluation import (FOLD_MOVE_PX, PAPER_METHODS, PAPER_RESULTS, EpisodeRecord, EpisodeSpec, Evaluation,  # noqa: E402
                                  StepRecord, ablations, action_phases, default_checkpoint, episode_seed,
                                  format_human_pick_rows, human_pick_rows, make_actor, episode_specs, evaluate, evaluate_protocol, format_smoothing,
                                  format_place_rows, format_table, initial_state, load_evaluation, load_policy,
@@ -532,11 +532,15 @@ def test_place_given_pick_rows_and_their_summary(tmp_path):
         ratio = np.linalg.norm(place - pick) / np.linalg.norm(arrays["place"][i] - pick)
         assert r["length_ratio"] == pytest.approx(ratio)
         assert r["phase"] == {1: "fold2", 2: "fold1"}.get(lengths[r["episode"]] - r["step"], "smooth")
+        own = policy.decide(arrays["observation"][i].astype(np.float32), arrays["mask"][i])
+        assert r["choice_pick_error_px"] == pytest.approx(float(np.linalg.norm(own.pick - arrays["pick"][i])))
+        assert r["choice_move_px"] == pytest.approx(float(np.linalg.norm(own.place - own.pick)))
+        assert r["choice_other_kind"] == ((r["choice_move_px"] > FOLD_MOVE_PX) != (r["phase"] != "smooth"))
     assert {r["phase"] for r in rows} == {"smooth", "fold1", "fold2"}
     summary = place_rows(rows)
     assert sum(s["actions"] for s in summary) == len(rows)
     table = format_place_rows(summary)
-    assert table.count("\n") == len(summary) + 1 and "Pick+Place" in table
+    assert table.count("\n") == len(summary) + 1 and "Pick+Place" in table and "the other kind of move" in table
     with pytest.warns(UserWarning):
         assert len(place_given_pick(ckpt, tmp_path / "ds", limit=1, progress=False)) == 2
     fig = figures.plot_place_given_pick(ckpt, tmp_path / "ds", rows)
@@ -561,12 +565,16 @@ def test_move_agreement_tells_a_short_place_from_a_wrong_direction():
 
 def test_place_rows_take_medians_per_split_and_phase():
     rows = [{"split": "train", "phase": p, "move_px": m, "place_error_px": e, "within": e <= 3, "pick_score": 0.5,
-             "share_above": s} for p, m, e, s in (("smooth", 4, 1, 0.0), ("smooth", 8, 9, 0.5), ("smooth", 6, 2, 0.1),
-                                                  ("fold2", 40, 2, 0.0))]
+             "share_above": s, "choice_pick_error_px": c, "choice_other_kind": o}
+            for p, m, e, s, c, o in (("smooth", 4, 1, 0.0, 0.0, False), ("smooth", 8, 9, 0.5, 30.0, True),
+                                     ("smooth", 6, 2, 0.1, 5.0, True), ("fold2", 40, 2, 0.0, 1.0, False))]
     summary = place_rows(rows)
     assert [(s["phase"], s["actions"]) for s in summary] == [("smooth", 3), ("fold2", 1)]
     assert summary[0]["place_error_px"] == 2 and summary[0]["within"] == pytest.approx(2 / 3)
     assert summary[0]["move_px"] == 6 and summary[0]["share_above"] == pytest.approx(0.1)
+    assert summary[0]["choice_pick_error_px"] == 5 and summary[0]["choice_other_kind"] == pytest.approx(2 / 3)
+    assert summary[1]["choice_other_kind"] == 0
+    assert "| 5.0 | 0.67 |" in format_place_rows(summary)
 
 
 def test_human_is_the_seeing_demonstrator_and_the_oracle_the_privileged_planner():

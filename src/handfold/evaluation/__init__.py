@@ -16,8 +16,8 @@ The pieces, one job each:
   training and the held-out demonstrations (where the place prediction holds).
 """
 
-from .diagnostics import (PHASES, WITHIN_PX, action_phases, format_human_pick_rows, format_place_rows, human_pick_rows,
-                          place_given_pick, place_rows)
+from .diagnostics import (FOLD_MOVE_PX, PHASES, WITHIN_PX, action_phases, format_human_pick_rows, format_place_rows,
+                          human_pick_rows, place_given_pick, place_rows)
 from .methods import (CHECKPOINT_DIR, LEARNED_METHODS, METHOD_LABELS, METHODS, PAPER_METHODS, Actor, HumanPickActor,
                       PolicyActor, check_method, default_checkpoint, load_policy, make_actor, policy_record,
                       resolve_checkpoint)
@@ -31,8 +31,8 @@ from .tables import (PAPER_RESULTS, compare_learned, format_smoothing, format_ta
 __all__ = [
     "Actor", "CHECKPOINT_DIR", "DEFAULT_RUNS", "DEFAULT_STEPS", "EpisodeRecord", "EpisodeSpec", "Evaluation", "HumanPickActor",
     "LEARNED_METHODS", "METHODS", "METHOD_LABELS", "PAPER_METHODS", "PAPER_RESULTS", "PHASES", "PolicyActor",
-    "HELDOUT_SEED", "SMOOTH_SEED", "StepRecord", "TASKS", "TASK_LABELS", "WITHIN_PX", "action_phases", "check_method",
-    "check_task", "compare_learned",
+    "FOLD_MOVE_PX", "HELDOUT_SEED", "SMOOTH_SEED", "StepRecord", "TASKS", "TASK_LABELS", "WITHIN_PX", "action_phases",
+    "check_method", "check_task", "compare_learned",
     "default_checkpoint", "episode_seed", "episode_specs", "evaluate", "evaluate_protocol", "format_human_pick_rows",
     "format_place_rows", "format_smoothing", "format_table", "human_pick_rows", "initial_state", "load_evaluation",
     "load_policy", "load_protocol", "make_actor", "place_given_pick", "place_rows", "policy_record", "protocol_document",

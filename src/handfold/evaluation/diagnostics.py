@@ -16,7 +16,13 @@ not an augmented copy) the network is given the demonstrated pick and asked for 
   demonstrated length and the angle between them, so a place that falls short tells itself apart
   from one that goes astray;
 - the demonstrated move's length, and optionally the Pick+Place baseline's place error (its place
-  does not depend on the pick).
+  does not depend on the pick);
+- **the network's own choice** (the policy's whole decision, as in closed loop but over every
+  cloth pixel): how far its pick lies from the demonstrated one, and whether it makes the other
+  kind of move: a fold-like move (longer than `FOLD_MOVE_PX`) on a smoothing pull, or a shorter
+  one on a fold. The place map given the pick can be right while the choice among picks is not; on
+  the training actions this says whether the choice was fitted at all, in seconds, where closed
+  loop takes minutes.
 
 `human_pick_rows` asks the same question in closed loop, of an evaluation of the ``human_pick``
 method (the demonstrator picks, the network places): per phase, how far the network's place lies
@@ -46,6 +52,9 @@ import numpy as np
 PHASES = ("smooth", "fold1", "fold2")
 #: A place within this many 64x64 pixels (1.9 cm) of the demonstrated one counts as right.
 WITHIN_PX = 3.0
+#: A move longer than this (64x64 pixels) is fold-like: the course's demonstrated smoothing pulls move
+#: 8-19 px, its folds 30-49 px (the shipped dataset's unaugmented actions).
+FOLD_MOVE_PX = 20.0
 
 
 def action_phases(action_step: Sequence[int], episode_steps: Sequence[int]) -> list[str]:
@@ -83,7 +92,9 @@ def place_given_pick(checkpoint: str | Path, dataset: str | Path, splits: Sequen
     split), episode name, step, phase, move_px, place_error_px, within, pick_score, share_above, and
     pickplace_place_error_px with a Pick+Place checkpoint. `limit` keeps the first actions of each
     split (a quick look). Every cloth pixel is scored for `share_above` (the exhaustive search),
-    about a second per action on a 2-core CPU (torch)."""
+    about a second per action on a 2-core CPU (torch). The same search's decision gives the own
+    choice's fields: choice_pick_error_px, choice_move_px and choice_other_kind (see the module
+    docstring)."""
     import warnings
 
     from tqdm import tqdm
@@ -117,13 +128,17 @@ def place_given_pick(checkpoint: str | Path, dataset: str | Path, splits: Sequen
             pick, place = arrays["pick"][i].astype(np.float64), arrays["place"][i].astype(np.float64)
             pixel, _ = snap_to_mask(np.rint(pick), mask, erosion=0)  # stored picks lie on the mask; to be sure
             decision = policy.place_given(depth, pixel, mask)
-            scores = policy.decide(depth, mask).pick_scores[mask]
+            own = policy.decide(depth, mask)
+            scores = own.pick_scores[mask]
+            own_move = float(np.linalg.norm(own.place - own.pick))
             row = {"split": split, "sample": int(i), "episode": episodes[int(arrays["action_episode"][action])]["name"],
                    "step": int(arrays["action_step"][action]), "phase": phases[action],
                    "move_px": float(np.linalg.norm(place - pick)),
                    "place_error_px": float(np.linalg.norm(decision.place - place)),
                    **move_agreement(decision.place - pixel, place - pixel),
-                   "pick_score": decision.score, "share_above": float(np.mean(scores > decision.score))}
+                   "pick_score": decision.score, "share_above": float(np.mean(scores > decision.score)),
+                   "choice_pick_error_px": float(np.linalg.norm(own.pick - pick)), "choice_move_px": own_move,
+                   "choice_other_kind": (own_move > FOLD_MOVE_PX) != (phases[action] != "smooth")}
             row["within"] = row["place_error_px"] <= WITHIN_PX
             if baseline is not None:
                 row["pickplace_place_error_px"] = float(np.linalg.norm(baseline.decide(depth, mask).place - place))
@@ -145,8 +160,9 @@ def move_agreement(predicted: np.ndarray, demonstrated: np.ndarray) -> dict:
 
 def place_rows(rows: Sequence[dict]) -> list[dict]:
     """Per split and phase: actions, median move, median place error, share within `WITHIN_PX`,
-    median score of the demonstrated pick and median share of picks scoring above it (and the
-    baseline's median place error where the rows have it)."""
+    median score of the demonstrated pick and median share of picks scoring above it; where the
+    rows have them, the own choice's median pick error and the share of actions it answers with the
+    other kind of move, and the baseline's median place error."""
     out = []
     for split in dict.fromkeys(r["split"] for r in rows):
         for phase in PHASES:
@@ -162,6 +178,9 @@ def place_rows(rows: Sequence[dict]) -> list[dict]:
             if all("length_ratio" in r for r in mine):
                 row["length_ratio"] = float(np.nanmedian([r["length_ratio"] for r in mine]))
                 row["direction_error_deg"] = float(np.nanmedian([r["direction_error_deg"] for r in mine]))
+            if all("choice_other_kind" in r for r in mine):
+                row["choice_pick_error_px"] = float(np.median([r["choice_pick_error_px"] for r in mine]))
+                row["choice_other_kind"] = float(np.mean([r["choice_other_kind"] for r in mine]))
             if all("pickplace_place_error_px" in r for r in mine):
                 row["pickplace_place_error_px"] = float(np.median([r["pickplace_place_error_px"] for r in mine]))
             out.append(row)
@@ -172,10 +191,13 @@ def format_place_rows(rows: Sequence[dict]) -> str:
     """`place_rows` as a markdown table (pixels of the 64x64 observation)."""
     baseline = all("pickplace_place_error_px" in r for r in rows) and bool(rows)
     moves = all("length_ratio" in r for r in rows) and bool(rows)
+    choices = all("choice_other_kind" in r for r in rows) and bool(rows)
     head = ["split", "phase", "actions", "move (px)", "place error given the pick (px)",
             f"within {WITHIN_PX:g} px", "score of the demonstrated pick", "share of picks scoring higher"]
     if moves:
         head += ["predicted / demonstrated move length", "direction error (deg)"]
+    if choices:
+        head += ["own choice: pick error (px)", "own choice: the other kind of move"]
     if baseline:
         head.append("Pick+Place place error (px)")
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -184,6 +206,8 @@ def format_place_rows(rows: Sequence[dict]) -> str:
                  f"{r['within']:.2f}", f"{r['pick_score']:.3f}", f"{r['share_above']:.2f}"]
         if moves:
             cells += [f"{r['length_ratio']:.2f}", f"{r['direction_error_deg']:.0f}"]
+        if choices:
+            cells += [f"{r['choice_pick_error_px']:.1f}", f"{r['choice_other_kind']:.2f}"]
         if baseline:
             cells.append(f"{r['pickplace_place_error_px']:.1f}")
         lines.append("| " + " | ".join(cells) + " |")
