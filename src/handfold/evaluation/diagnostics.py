@@ -21,8 +21,7 @@ not an augmented copy) the network is given the demonstrated pick and asked for 
   cloth pixel): how far its pick lies from the demonstrated one, and whether it makes the other
   kind of move: a fold-like move (longer than `FOLD_MOVE_PX`) on a smoothing pull, or a shorter
   one on a fold. The place map given the pick can be right while the choice among picks is not; on
-  the training actions this says whether the choice was fitted at all, in seconds, where closed
-  loop takes minutes.
+  the training actions this says whether the choice was fitted at all, without a closed loop.
 
 `human_pick_rows` asks the same question in closed loop, of an evaluation of the ``human_pick``
 method (the demonstrator picks, the network places): per phase, how far the network's place lies
