@@ -159,6 +159,11 @@ def averaged_decay(config: TrainConfig, step: int) -> float:
     return min(config.average, (1.0 + step) / (10.0 + step))
 
 
+def _state_copy(model) -> dict[str, torch.Tensor]:
+    """A copy of `model`'s weights and buffers, detached from it."""
+    return {k: v.detach().clone() for k, v in model.state_dict().items()}
+
+
 def _average_into(averaged: dict[str, torch.Tensor], model, decay: float) -> None:
     with torch.no_grad():
         for name, value in model.state_dict().items():
@@ -174,7 +179,7 @@ def _weights(model, state: dict[str, torch.Tensor] | None) -> Iterator[None]:
     if state is None:
         yield
         return
-    own = {k: v.detach().clone() for k, v in model.state_dict().items()}
+    own = _state_copy(model)
     model.load_state_dict(state)
     try:
         yield
@@ -410,7 +415,7 @@ def train(data: str | Path | StoredDataset, out: str | Path, config: TrainConfig
 
     model = build_model(config.model, seed=config.seed).to(device)
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
-    averaged = ({k: v.detach().clone() for k, v in model.state_dict().items()} if config.average > 0 else None)
+    averaged = _state_copy(model) if config.average > 0 else None
     step, best_error = 0, math.inf
     data_hash = stored.manifest.get("content_sha256")
     if resume and paths["last"].exists():
