@@ -58,6 +58,7 @@ seed = 0
 checkpoints = {"picktoplace": "../data/checkpoints/picktoplace.pt", "pickplace": "../data/checkpoints/pickplace.pt"}
 human_pick_runs = 2         # section 8: full-task runs per configuration with the demonstrator's picks (0: skip)
 peak_score_runs = 20        # section 8: held-out starts PickToPlace also runs with the paper's peak pick score (0: skip)
+handover_runs = 20          # section 8: held-out starts run handed over at the fold, each way (0: skip)
 dataset_dir = None          # section 8: if None, notebook 02's dataset in output_dir, built from `diagnostic_episodes` if missing
 diagnostic_episodes = "../data/episodes/*.json"  # section 8: what the dataset is built from if missing
 diagnostic_actions = None   # section 8: actions per split scored given their demonstrated pick (None: all)
@@ -383,6 +384,53 @@ else:
     print("left out (peak_score_runs = 0, no PickToPlace checkpoint, or no held-out task)")
 
 # %% [markdown]
+# **Which half of the task: handing over at the fold.** A full task is smoothing, then two folds.
+# Two more diagnostics split it there. In `human_fold` PickToPlace smooths until it decides its first
+# fold-like move (longer than 20 px); that move is not made, and the demonstrator folds twice from
+# there. In `human_smooth` the demonstrator smooths until it would fold, and PickToPlace does the
+# rest. If handing the folds to the demonstrator adds successes, PickToPlace's folds are what fail;
+# if handing it the smoothing does, its smoothing is. Both run from the first held-out starts, the
+# ones PickToPlace and the Human ran above. From the shell:
+# `handfold evaluate --method human_smooth --task heldout --runs 20 --json OUT`.
+
+# %%
+from handfold.world import SeeingSettings
+
+handover = {}
+if handover_runs and "picktoplace" in checkpoints_used and "heldout" in results:
+    shown = min(handover_runs, len(results["heldout"]["picktoplace"].records))
+    for method in ("human_fold", "human_smooth"):
+        handover[method] = evaluate(method, "heldout", runs=shown, steps=steps, seed=seed,
+                                    checkpoint=checkpoints_used["picktoplace"], workers=workers)
+    rows = ["| who smooths, who folds | successes | 95% interval | IoU | ISC |", "|---|---|---|---|---|"]
+    alone = {m: results["heldout"][m].records[:shown] for m in ("picktoplace", "human") if m in results["heldout"]}
+    named = [("PickToPlace, PickToPlace", alone.get("picktoplace")), ("PickToPlace, Human", handover["human_fold"].records),
+             ("Human, PickToPlace", handover["human_smooth"].records), ("Human, Human", alone.get("human"))]
+    for name, records in named:
+        if records:
+            s = summarize(records)
+            low, high = wilson_interval(s["successes"], s["episodes"])
+            rows.append(f"| {name} | {s['successes']}/{s['episodes']} | [{low:.2f}, {high:.2f}] | "
+                        f"{s['iou_mean']:.3f} | {s['isc_mean']:.3f} |")
+    display(Markdown("\n".join(rows)))
+    handed = [next((s.coverage for s, after in zip(r.steps, r.steps[1:]) if after.action and after.action.get("by") == "human"),
+                   None) for r in handover["human_fold"].records]
+    handed = [c for c in handed if c is not None]
+    if handed:
+        print(f"human_fold: PickToPlace handed over at coverage {np.median(handed):.2f} (median of {len(handed)}); "
+              f"the demonstrator starts folding at {SeeingSettings().smooth_coverage:.2f}")
+else:
+    print("left out (handover_runs = 0, no PickToPlace checkpoint, or no held-out task)")
+
+# %% [markdown]
+# On the shipped checkpoint, from the 40 held-out starts 140-179 (docs/design.md, section 6),
+# PickToPlace alone succeeded 7 times, with the demonstrator's folds 8 times, and with the
+# demonstrator's smoothing 19 times; from the 20 starts here, 9, 6 and 12 times. The demonstrator's
+# folds do not rescue PickToPlace's smoothing, while PickToPlace folds about half of the cloths the
+# demonstrator smoothed: what it lacks from crumpled is smoothing. It hands over at a coverage near
+# 0.8, and from there even the demonstrator's folds rarely succeed.
+
+# %% [markdown]
 # ## 9. More demonstrations
 #
 # Recordings cost nothing here, so we can ask what the paper could not: does PickToPlace get better
@@ -452,12 +500,13 @@ for task in results:
 # %%
 summary = protocol_document(results, {
     "parameters": {"methods": methods, "tasks": tasks, "configurations": configurations, "runs": runs,
-                   "smooth_runs": smooth_runs, "heldout_runs": heldout_runs, "human_pick_runs": human_pick_runs, "peak_score_runs": peak_score_runs, "diagnostic_actions": diagnostic_actions,
+                   "smooth_runs": smooth_runs, "heldout_runs": heldout_runs, "human_pick_runs": human_pick_runs, "peak_score_runs": peak_score_runs, "handover_runs": handover_runs, "diagnostic_actions": diagnostic_actions,
                    "steps": steps, "workers": workers, "seed": seed, "checkpoints": checkpoints_used},
     "wall_s": wall, "paper": PAPER_RESULTS, "first_fold_iou": fold_summary,
     "human_pick": None if human_pick is None else {k: v for k, v in human_pick.to_dict().items() if k != "records"},
     "human_pick_phases": None if human_pick is None else human_pick_rows(human_pick),
     "peak_score": None if peak_score is None else {k: v for k, v in peak_score.to_dict().items() if k != "records"},
+    "handover": {m: {k: v for k, v in e.to_dict().items() if k != "records"} for m, e in handover.items()},
     "place_given_pick": place_summary,
     "demonstrations_curve": None if curve is None else {"path": str(curve_path), "points": curve["points"]},
     "verdicts": {task: compare_learned(results[task], TASK_LABELS[task]) for task in results}})

@@ -9,11 +9,11 @@ import sys
 import numpy as np
 import pytest
 
-from handfold.dataset import (HEATMAP_SIGMA, HEIGHT_RANGE, AugmentConfig, DatasetConfig, DatasetError,
+from handfold.dataset import (HEATMAP_SIGMA, HEIGHT_RANGE, NOMINAL_CLOTH_PIXELS, AugmentConfig, DatasetConfig, DatasetError,
                               ObservationError, ObservationGeometry, Transform, augment_action,
                               build_dataset, gaussian_heatmap, label_episode, load_dataset, observe,
                               observe_frame, observe_recording, random_negative_pick, random_transform,
-                              snap_to_mask)
+                              snap_to_mask, visible_coverage)
 
 SIZE = 64
 GEOM = ObservationGeometry(crop=(10, 5, 128), distance=0.7)
@@ -169,6 +169,8 @@ def test_scale_changes_the_cloths_size_and_keeps_the_actions_on_it(scale):
     t = Transform(scale=scale)
     d, m = t.apply(depth, mask)
     assert m.sum() / mask.sum() == pytest.approx(scale**2, rel=0.08)
+    assert visible_coverage(m, scale) == pytest.approx(visible_coverage(mask), rel=0.08)  # the state's coverage
+    assert visible_coverage(m) == pytest.approx(m.sum() / NOMINAL_CLOTH_PIXELS)
     p, q = t.apply_points(np.array([PICK, PLACE], float))
     centre = (SIZE - 1) / 2
     np.testing.assert_allclose(p, centre + scale * (np.array(PICK) - centre))
@@ -486,6 +488,12 @@ def test_pick_place_dataset_items_negatives_and_workers(recordings, tmp_path):
         assert torch.equal(a, b)
     ds.set_epoch(1)
     assert [ds.is_negative(i) for i in range(40)] != [PickPlaceDataset(tmp_path / "ds").is_negative(i) for i in range(40)]
+    # each item's coverage is its action's state's, whatever scale its augmentation drew
+    scales = load_dataset(tmp_path / "ds")["train"]["augmentation"][:, 3]
+    original = float(ds[0]["coverage"])
+    assert original == pytest.approx(ds.mask[0].sum() / NOMINAL_CLOTH_PIXELS)
+    assert scales.min() < 0.9 and scales.max() > 1.1
+    assert all(abs(float(ds[i]["coverage"]) - original) < 0.03 * original for i in range(len(ds)))
 
 
 def test_visuals_draw_headless():

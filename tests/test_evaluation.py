@@ -142,6 +142,56 @@ def test_human_pick_executes_the_networks_place_for_the_demonstrators_pick(tmp_p
     assert seen.executed == [(executed["pick_xy"], executed["place_xy"], executed["grasp_width"])]
 
 
+def _moves(record):
+    return [(s.action["pick_xy"], s.action["place_xy"]) for s in record.steps[1:] if s.action is not None]
+
+
+def test_human_smooth_is_the_demonstrators_pulls_then_the_networks_actions(tmp_path):
+    """On a crumpled start the first actions are the demonstrator's own pulls, on the same frames;
+    on a smooth start, where the demonstrator would fold at once, every action is PickToPlace's,
+    the very actions of the picktoplace method."""
+    ckpt = _checkpoint(tmp_path, "picktoplace")
+    mixed = run_episode(EpisodeSpec("human_smooth", "heldout", 0, 0, steps=5, checkpoint=ckpt))
+    human = run_episode(EpisodeSpec("human", "heldout", 0, 0, steps=5))
+    pulls = sum(s.action["phase"] == "smooth" for s in human.steps[1:])  # the rest kept for the folds
+    assert pulls >= 2
+    assert [s.action["by"] for s in mixed.steps[1:]] == ["human"] * pulls + ["picktoplace"] * (5 - pulls)
+    assert _moves(mixed)[:pulls] == _moves(human)[:pulls] and _moves(mixed)[pulls] != _moves(human)[pulls]
+    flat = run_episode(EpisodeSpec("human_smooth", "smooth", 0, 0, steps=2, checkpoint=ckpt))
+    learned = run_episode(EpisodeSpec("picktoplace", "smooth", 0, 0, steps=2, checkpoint=ckpt))
+    assert [s.action["by"] for s in flat.steps[1:]] == ["picktoplace"] * 2
+    assert _moves(flat) == _moves(learned)
+    assert [s.action["place_px"] for s in flat.steps[1:]] == [s.action["place_px"] for s in learned.steps[1:]]
+
+
+def test_human_fold_hands_over_at_the_networks_first_long_move(tmp_path, monkeypatch):
+    """PickToPlace's moves up to HANDOVER_MOVE_PX are executed as its own (the picktoplace method's
+    actions, on the same frames); its first longer one is not, and the demonstrator folds with the
+    actions left."""
+    import handfold.evaluation.methods as methods
+
+    ckpt = _checkpoint(tmp_path, "picktoplace")
+    monkeypatch.setattr(methods, "HANDOVER_MOVE_PX", 1e9)  # never a long move: the network's episode
+    mixed = run_episode(EpisodeSpec("human_fold", "heldout", 0, 0, steps=2, checkpoint=ckpt))
+    learned = run_episode(EpisodeSpec("picktoplace", "heldout", 0, 0, steps=2, checkpoint=ckpt))
+    assert [s.action["by"] for s in mixed.steps[1:]] == ["picktoplace"] * 2 and _moves(mixed) == _moves(learned)
+    world = ClothWorld(seed=0)
+    world.set_state(initial_state(world, "smooth", 0, 0))
+    actor = make_actor("human_fold", world, 0, 2, ckpt)
+    first = actor.act(world)
+    assert first["by"] == "picktoplace"
+    monkeypatch.setattr(methods, "HANDOVER_MOVE_PX", -1.0)  # every move is long: hand over now
+    before = world.state.positions.copy()
+    second = actor.act(world)
+    assert (second["by"], second["phase"]) == ("human", "fold1")
+    assert np.abs(world.state.positions - before).max() > 0.02  # the demonstrator's fold was made
+    assert actor.act(world) is None  # two actions in all: no second fold
+    monkeypatch.setattr(methods, "HANDOVER_MOVE_PX", -1.0)
+    folded = run_episode(EpisodeSpec("human_fold", "smooth", 0, 0, steps=4, checkpoint=ckpt))
+    assert [(s.action["by"], s.action["phase"]) for s in folded.steps[1:]] == [("human", "fold1"), ("human", "fold2")]
+    assert folded.stopped is not None
+
+
 def test_same_seeds_give_the_same_json_serial_and_parallel(tmp_path):
     specs = episode_specs("random", "full", runs=1, configurations=[0, 2], steps=2, seed=7)
     specs += episode_specs("picktoplace", "smooth", runs=1, steps=1, seed=7,
@@ -621,7 +671,8 @@ class CameraOnlyWorld:
         raise AssertionError(f"a camera-based method read world.{name}")
 
 
-@pytest.mark.parametrize("method", ["picktoplace", "pickplace", "human_pick", "random", "human"])
+@pytest.mark.parametrize("method", ["picktoplace", "pickplace", "human_pick", "human_fold", "human_smooth", "random",
+                                    "human"])
 def test_camera_based_methods_never_read_the_worlds_state(tmp_path, method):
     """The learned methods (and Random and Human) decide from a rendered frame and the camera only:
     made and run on a world that refuses every other read, they look, act, and execute what they

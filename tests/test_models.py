@@ -41,10 +41,31 @@ def test_context_branch_lets_every_pixel_see_the_whole_view(context):
     assert (far > 1e-6) == context
 
 
+@pytest.mark.parametrize("architecture", ["picktoplace", "pickplace"])
+def test_coverage_channel_is_the_observations_own_coverage_unless_given(architecture):
+    """With `coverage`, a network reads one more channel; left out, it is the observation's own
+    visible coverage, and a different coverage (training's unscaled one) changes the output."""
+    from handfold.dataset import NOMINAL_CLOTH_PIXELS
+
+    config = ModelConfig(architecture=architecture, width=4, depth=1, skips=True, context=True, coverage=True)
+    assert config.in_channels == ModelConfig(architecture=architecture).in_channels + 1
+    model = build_model(config, seed=0).eval()
+    observation = torch.zeros(2, 1, 64, 64)
+    observation[0, 0, 10:40, 10:40] = 0.2  # 900 cloth pixels
+    observation[1, 0, 20:30, 20:30] = 0.2  # 100
+    own = torch.tensor([900.0, 100.0]) / NOMINAL_CLOTH_PIXELS
+    args = (observation,) if architecture == "pickplace" else (observation, torch.rand(2, 1, 64, 64))
+    plane = model.inputs(*args)[:, -1]
+    assert torch.allclose(plane, own[:, None, None].expand(2, 64, 64))
+    with torch.no_grad():
+        assert torch.equal(model(*args), model(*args, own))
+        assert (model(*args, own + 0.3) - model(*args)).abs().max() > 1e-4
+
+
 def test_configs_saved_before_the_context_branch_still_load():
     config = ModelConfig(width=4, depth=2, skips=True)
-    legacy = {k: v for k, v in config.to_dict().items() if k != "context"}
-    assert ModelConfig.from_dict(legacy) == config and not config.context
+    legacy = {k: v for k, v in config.to_dict().items() if k not in ("context", "coverage")}
+    assert ModelConfig.from_dict(legacy) == config and not config.context and not config.coverage
 
 
 def test_wrong_input_shape_is_refused():
@@ -64,7 +85,7 @@ def test_bad_configs_are_refused():
 
 
 def test_config_round_trips_through_json():
-    config = ModelConfig(width=6, depth=2, skips=True, sigma=2.5, context=True)
+    config = ModelConfig(width=6, depth=2, skips=True, sigma=2.5, context=True, coverage=True)
     assert ModelConfig.from_dict(json.loads(json.dumps(config.to_dict()))) == config
 
 

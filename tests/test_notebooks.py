@@ -15,7 +15,8 @@ CI_PARAMETERS: dict[str, dict] = {
     "03_pick_conditioned_training.ipynb": {"max_episodes": 2, "validation": 1, "augment_factor": 2, "steps": 20,
                                            "width": 4, "depth": 2, "validate_every": 10, "validation_samples": 2},
     "04_baseline_comparison.ipynb": {"configurations": [0], "runs": 1, "smooth_runs": 1, "heldout_runs": 1, "steps": 3,
-                                     "human_pick_runs": 1, "peak_score_runs": 1, "diagnostic_actions": 2},
+                                     "human_pick_runs": 1, "peak_score_runs": 1, "handover_runs": 1,
+                                     "diagnostic_actions": 2},
     "05_robot_deployment.ipynb": {"steps": 2, "calibration_grid": 4, "compare_world": False},
 }
 
@@ -185,6 +186,9 @@ def _check_baseline_comparison(doc: dict, params: dict, out: Path) -> None:
     peak = doc["peak_score"]  # the same held-out starts with the paper's pick score
     assert (peak["task"], peak["episodes"], peak["score_window"]) == ("heldout", params["peak_score_runs"], PEAK_WINDOW)
     assert [e.score_window for e in evaluations if e.method == "picktoplace"] == [SCORE_WINDOW] * len(tasks)
+    handed = doc["handover"]  # the first held-out starts, handed over at the fold each way
+    assert {m: (h["task"], h["episodes"]) for m, h in handed.items()} == \
+        {m: ("heldout", params["handover_runs"]) for m in ("human_fold", "human_smooth")}
     assert set(doc["first_fold_iou"]) == {"picktoplace", "pickplace"}
     assert all(len(v) == max(params["runs"], 3) and all(0 < x <= 1 for x in v) for v in doc["first_fold_iou"].values())
 

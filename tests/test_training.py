@@ -234,12 +234,12 @@ def test_cli_train_runs_and_reports_bad_input(tiny_dataset, tmp_path, capsys):
     assert "without negatives" in capsys.readouterr().err
     args = ["train", "--data", str(tiny_dataset.path), "--steps", "3", "--width", "4", "--depth", "2",
             "--validate-every", "3", "--validation-samples", "1", "--device", "cpu", "--out", str(tmp_path / "p.pt"),
-            "--context", "--fold-repeats", "2"]
+            "--context", "--coverage", "--fold-repeats", "2"]
     assert main(args) == 0
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert summary["steps"] == 3
     saved = TrainConfig.from_dict(load_checkpoint(tmp_path / "p.pt")[1]["train_config"])
-    assert saved.model.context and saved.fold_repeats == 2
+    assert saved.model.context and saved.model.coverage and saved.fold_repeats == 2
 
 
 def test_place_given_pick_selection_scores_every_validation_sample(tiny_dataset, tmp_path):

@@ -307,7 +307,7 @@ def _train(args: argparse.Namespace) -> int:
     try:
         output_file(args.out, "the checkpoint")
         model = ModelConfig(architecture=args.model, width=args.width, depth=args.depth, skips=args.skips,
-                            context=args.context)
+                            context=args.context, coverage=args.coverage)
         options = {} if args.negatives is None else {"negative_ratio": args.negatives}
         if args.edge_negatives:
             options["edge_negatives"] = args.edge_negatives
@@ -507,6 +507,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--context", action="store_true",
                    help="add the whole-view branch at the U-Net's bottleneck (ModelConfig.context): "
                         "every pixel's output sees how the whole cloth lies")
+    p.add_argument("--coverage", action="store_true",
+                   help="give the network the cloth's visible coverage as one more input channel "
+                        "(ModelConfig.coverage), the cue the demonstrator folds by")
     p.add_argument("--lr", type=option(float, above=0), default=1e-4)
     p.add_argument("--lr-schedule", default="constant", choices=["constant", "cosine"],
                    help="constant (the paper's) or cosine: the rate falls from --lr to 0 over --steps")
@@ -536,7 +539,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_train)
     p = sub.add_parser("evaluate", help="run a method closed-loop in the cloth world with the paper's protocol")
     p.add_argument("--method", required=True, help="human (the seeing demonstrator), picktoplace, pickplace, random, oracle (the privileged "
-                        "planner), or the diagnostic human_pick (the demonstrator's pick, PickToPlace's place)")
+                        "planner), or the diagnostics human_pick (the demonstrator's pick, PickToPlace's place), "
+                        "human_fold (PickToPlace smooths, the demonstrator folds) and human_smooth (the "
+                        "demonstrator smooths, PickToPlace folds)")
     p.add_argument("--task", default="full", help="full (from the crumpled configurations), smooth, or heldout "
                                                   "(each run from its own crumpled seed no demonstration uses)")
     p.add_argument("--runs", type=_COUNT, default=5, help="runs per initial configuration")
@@ -548,7 +553,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=_COUNT, default=15, help="actions per episode")
     p.add_argument("--seed", type=_SEED, default=0)
     p.add_argument("--checkpoint", help="learned methods: checkpoint file (default data/checkpoints/ARCHITECTURE.pt: "
-                   "picktoplace.pt for picktoplace and human_pick, pickplace.pt for pickplace)")
+                   "picktoplace.pt for picktoplace and the human_ diagnostics, pickplace.pt for pickplace)")
     p.add_argument("--workers", type=_COUNT, help="episodes run in parallel processes (default: one per core)")
     p.add_argument("--pick-rule", choices=["coarse-to-fine", "neighbourhood", "exhaustive"],
                    help="picktoplace: the best pick found coarse-to-fine (the default), the pick whose 5x5 "

@@ -10,6 +10,11 @@ paper's network, True the textbook U-Net. `context` adds a whole-view branch at 
 features averaged and maxed over the image, mixed by a 1x1 layer and added back at every position,
 so each pixel's output can depend on the whole cloth (is it smooth yet?) and not only on what its
 receptive field covers. Whether to keep smoothing or to fold is such a whole-cloth judgement.
+`coverage` adds one more input channel, constant over the image: the cloth's visible coverage
+(mask area over the nominal cloth's, `dataset.visible_coverage`), the cue the demonstrator folds
+by. Scale augmentation hides it from the image (a cloth at coverage 0.8 scaled by 1.1 looks about as
+large as a flat one), so training feeds each sample's unscaled coverage; at test time the network
+computes it from the observation (`_Model.inputs`).
 
 Each model carries its `ModelConfig`, so a checkpoint rebuilds itself: `save_checkpoint` writes
 {"state_dict", "config", ...extra} atomically, and `load_checkpoint` reads it back with
@@ -25,7 +30,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from .dataset import HEATMAP_SIGMA, OBSERVATION_SIZE
+from .dataset import HEATMAP_SIGMA, NOMINAL_CLOTH_PIXELS, OBSERVATION_SIZE
 from .io import write_atomic
 
 #: Architecture name -> (input channels, output channels).
@@ -41,7 +46,8 @@ class ModelConfig:
     """What rebuilds a network: architecture name, body size, skips, image size and heatmap sigma.
 
     `width` = channels of the first level (64x64); `depth` = times the resolution is halved, so
-    `image_size` must be divisible by 2**depth; `context` adds the whole-view branch (`UNet`).
+    `image_size` must be divisible by 2**depth; `context` adds the whole-view branch (`UNet`);
+    `coverage` the visible-coverage input channel (module docstring).
     `sigma` (64x64 pixels) is the Gaussian of the pick channel and targets the network was trained
     with; the policy must feed the same.
     """
@@ -53,6 +59,7 @@ class ModelConfig:
     image_size: int = OBSERVATION_SIZE
     sigma: float = HEATMAP_SIGMA
     context: bool = False
+    coverage: bool = False
 
     def __post_init__(self) -> None:
         if self.architecture not in ARCHITECTURES:
@@ -63,12 +70,13 @@ class ModelConfig:
             raise ValueError(f"image_size {self.image_size} is not divisible by 2**depth = {2 ** int(self.depth)}")
         if not float(self.sigma) > 0:
             raise ValueError(f"sigma must be positive, got {self.sigma}")
-        if not isinstance(self.context, bool):
-            raise ValueError(f"context must be True or False, got {self.context!r}")
+        for name in ("context", "coverage"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
 
     @property
     def in_channels(self) -> int:
-        return ARCHITECTURES[self.architecture][0]
+        return ARCHITECTURES[self.architecture][0] + int(self.coverage)
 
     @property
     def out_channels(self) -> int:
@@ -150,16 +158,30 @@ class _Model(nn.Module):
         if x.ndim != 4 or x.shape[1] != 1 or tuple(x.shape[-2:]) != (s, s):
             raise ValueError(f"{name} must be (N, 1, {s}, {s}), got {tuple(x.shape)}")
 
+    def inputs(self, observation: torch.Tensor, pick_map: torch.Tensor | None = None,
+               coverage: torch.Tensor | None = None) -> torch.Tensor:
+        """The body's input: the observation, the pick channel (PickToPlace), and with
+        `config.coverage` a constant plane of each sample's visible coverage: `coverage` (N,) where
+        given (training: the unscaled state's), else the observation's own (its pixels above 0)."""
+        parts = [observation] if pick_map is None else [observation, pick_map]
+        if self.config.coverage:
+            if coverage is None:
+                coverage = (observation > 0).sum(dim=(1, 2, 3)).to(observation.dtype) / NOMINAL_CLOTH_PIXELS
+            plane = coverage.to(observation.dtype).reshape(-1, 1, 1, 1).expand(-1, 1, *observation.shape[-2:])
+            parts.append(plane)
+        return torch.cat(parts, dim=1) if len(parts) > 1 else observation
+
 
 class PickToPlace(_Model):
     """The paper's pick-conditioned network: (observation, pick channel) -> place logits (N, 1, H, W)."""
 
     architecture = "picktoplace"
 
-    def forward(self, observation: torch.Tensor, pick_map: torch.Tensor) -> torch.Tensor:
+    def forward(self, observation: torch.Tensor, pick_map: torch.Tensor,
+                coverage: torch.Tensor | None = None) -> torch.Tensor:
         self._check(observation, "observation")
         self._check(pick_map, "pick_map")
-        return self.body(torch.cat([observation, pick_map], dim=1))
+        return self.body(self.inputs(observation, pick_map, coverage))
 
 
 class PickPlace(_Model):
@@ -167,9 +189,9 @@ class PickPlace(_Model):
 
     architecture = "pickplace"
 
-    def forward(self, observation: torch.Tensor) -> torch.Tensor:
+    def forward(self, observation: torch.Tensor, coverage: torch.Tensor | None = None) -> torch.Tensor:
         self._check(observation, "observation")
-        return self.body(observation)
+        return self.body(self.inputs(observation, None, coverage))
 
 
 MODEL_CLASSES: dict[str, type[_Model]] = {"picktoplace": PickToPlace, "pickplace": PickPlace}

@@ -259,11 +259,11 @@ class PickScorer:
         for start in range(0, len(picks), self.batch_size):
             chunk = picks[start:start + self.batch_size]
             maps = torch.from_numpy(gaussian_heatmaps(chunk.astype(np.float64), size, sigma))[:, None]
-            x = torch.cat([self.obs.expand(len(chunk), -1, -1, -1), maps.to(self.device)], dim=1)
+            x = self.model.inputs(self.obs.expand(len(chunk), -1, -1, -1), maps.to(self.device))
             if self.channels_last:
                 x = x.contiguous(memory_format=torch.channels_last)
             with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=bfloat16):
-                logits = self.model.body(x)[:, 0].float()  # (n, H, W): the network on its 2-channel input
+                logits = self.model.body(x)[:, 0].float()  # (n, H, W): the network on its input channels
             top = pick_score(logits, self.score_window)
             parts.append(top)
             j = int(torch.argmax(top))

@@ -49,6 +49,7 @@ from torch.nn import functional as F
 
 from . import checks
 from .dataset import HEATMAP_SIGMA, PickPlaceDataset, StoredDataset, load_dataset
+from .dataset.loader import sample_coverage
 from .io import write_text_atomic
 from .models import CheckpointError, ModelConfig, build_model, read_checkpoint, save_checkpoint
 from .policy import ExhaustiveSearch, Policy, make_policy
@@ -266,16 +267,17 @@ def _batch_indices(pool: np.ndarray, batch_size: int, seed: int, step: int) -> t
 
 def _collate(dataset: PickPlaceDataset, indices: np.ndarray, device: torch.device) -> dict[str, torch.Tensor]:
     items = [dataset[int(i)] for i in indices]
-    return {k: torch.stack([it[k] for it in items]).to(device) for k in ("observation", "pick_map", "target")}
+    return {k: torch.stack([it[k] for it in items]).to(device) for k in ("observation", "pick_map", "target", "coverage")}
 
 
 def _loss(model, batch: dict[str, torch.Tensor]) -> torch.Tensor:
     """BCE with logits: PickToPlace's place map given the pick; Pick+Place's pick and place maps."""
     if model.config.architecture == "pickplace":
-        logits = model(batch["observation"])
+        logits = model(batch["observation"], coverage=batch["coverage"])
         return (F.binary_cross_entropy_with_logits(logits[:, :1], batch["pick_map"]) +
                 F.binary_cross_entropy_with_logits(logits[:, 1:], batch["target"]))
-    return F.binary_cross_entropy_with_logits(model(batch["observation"], batch["pick_map"]), batch["target"])
+    return F.binary_cross_entropy_with_logits(model(batch["observation"], batch["pick_map"], batch["coverage"]),
+                                              batch["target"])
 
 
 def validation_error(policy: Policy, stored: StoredDataset, samples: int = 0) -> dict[str, float]:
@@ -284,7 +286,9 @@ def validation_error(policy: Policy, stored: StoredDataset, samples: int = 0) ->
     `policy`: any `handfold.policy.Policy` (training validates PickToPlace with
     `ExhaustiveSearch(validation_stride)`, the paper's stride-2 grid).
 
-    `samples` > 0 scores that many evenly spaced validation samples; 0 scores all of them.
+    `samples` > 0 scores that many evenly spaced validation samples; 0 scores all of them. A
+    network with the coverage input reads it off each (augmented) sample, as a policy would;
+    `place_given_pick_error` feeds it the unscaled coverage it was trained with.
     """
     val = stored["validation"]
     n = len(val["pick"])
@@ -314,6 +318,7 @@ def place_given_pick_error(model, stored: StoredDataset, batch_size: int = 64) -
         raise ValueError(f"dataset {stored.path} has no validation samples to validate on")
     size, sigma = model.config.image_size, model.config.sigma
     device = next(model.parameters()).device
+    coverage = sample_coverage(val)
     errors = []
     with torch.inference_mode():
         for start in range(0, n, batch_size):
@@ -321,7 +326,8 @@ def place_given_pick_error(model, stored: StoredDataset, batch_size: int = 64) -
             picks = np.rint(val["pick"][part].astype(np.float64))
             obs = torch.from_numpy(val["observation"][part].astype(np.float32))[:, None]
             maps = torch.from_numpy(gaussian_heatmaps(picks, size, sigma))[:, None]
-            logits = model(obs.to(device), maps.to(device))[:, 0].flatten(1)
+            cover = torch.from_numpy(coverage[part]).to(device)
+            logits = model(obs.to(device), maps.to(device), cover)[:, 0].flatten(1)
             flat = logits.argmax(dim=1).cpu().numpy()
             found = np.stack([flat % size, flat // size], axis=1).astype(np.float64)
             errors.append(np.sum((found - val["place"][part].astype(np.float64)) ** 2, axis=1))

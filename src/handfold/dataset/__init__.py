@@ -19,16 +19,16 @@ from .build import (DatasetConfig, DatasetError, EpisodeLabels, LabelledAction, 
 from .heatmaps import EDGE_BAND_PX, HEATMAP_SIGMA, NEGATIVE_MIN_DISTANCE, edge_band, gaussian_heatmap, gaussian_heatmaps, random_negative_pick
 from .labels import EROSION_PX, eroded, snap_to_mask
 from ..geometry import IR_THRESHOLD, OBSERVATION_SIZE, ObservationGeometry
-from .observation import HEIGHT_RANGE, Observation, ObservationError, observe, observe_frame, observe_recording
+from .observation import HEIGHT_RANGE, NOMINAL_CLOTH_PIXELS, Observation, ObservationError, observe, observe_frame, observe_recording, visible_coverage
 
 __all__ = [
     "AugmentConfig", "DatasetConfig", "DatasetError", "EROSION_PX", "EpisodeLabels", "HEATMAP_SIGMA",
-    "HEIGHT_RANGE", "IR_THRESHOLD", "LabelledAction", "NEGATIVE_MIN_DISTANCE", "OBSERVATION_SIZE", "Observation",
+    "HEIGHT_RANGE", "NOMINAL_CLOTH_PIXELS", "IR_THRESHOLD", "LabelledAction", "NEGATIVE_MIN_DISTANCE", "OBSERVATION_SIZE", "Observation",
     "ObservationError", "ObservationGeometry", "PickPlaceDataset", "StoredDataset", "TRANSFORM_FIELDS",
     "load_or_build_dataset",
     "Transform", "assign_splits", "augment_action", "build_dataset", "eroded", "gaussian_heatmap",
     "gaussian_heatmaps", "edge_band", "EDGE_BAND_PX", "label_episode", "load_dataset", "observe", "observe_frame", "observe_recording",
-    "random_negative_pick", "random_transform", "resolve_recording", "snap_to_mask",
+    "random_negative_pick", "random_transform", "resolve_recording", "snap_to_mask", "visible_coverage",
 ]
 
 

@@ -7,6 +7,8 @@ Each item is one stored sample, made on the fly into what the networks train on:
     target      (1, 64, 64)  a Gaussian at the place, or all zeros for a negative sample
     mask        (1, 64, 64)  the cloth mask (bool)
     pick, place (2,)         (x, y) in 64x64 pixels (a negative's pick is the random one)
+    coverage    ()           the visible coverage of the sample's state, its augmentation's scale
+                             undone (`visible_coverage`; the input of networks with `coverage`)
     negative    ()           whether the sample is a negative
 
 A negative replaces the demonstrated pick by a random cloth pixel (at least NEGATIVE_MIN_DISTANCE
@@ -24,7 +26,15 @@ import torch
 from torch.utils.data import Dataset
 
 from .build import StoredDataset, load_dataset
+from .observation import visible_coverage
+from .augment import TRANSFORM_FIELDS
 from .heatmaps import HEATMAP_SIGMA, NEGATIVE_MIN_DISTANCE, gaussian_heatmap, random_negative_pick
+
+
+def sample_coverage(arrays) -> np.ndarray:
+    """(N,) float32: each stored sample's visible coverage with its augmentation's image scale undone."""
+    scale = np.asarray(arrays["augmentation"])[:, TRANSFORM_FIELDS.index("scale")] if len(arrays["pick"]) else 1.0
+    return visible_coverage(arrays["mask"], scale)
 
 
 class PickPlaceDataset(Dataset):
@@ -46,6 +56,7 @@ class PickPlaceDataset(Dataset):
         self.mask = arrays["mask"]
         self.pick = arrays["pick"]
         self.place = arrays["place"]
+        self.coverage = sample_coverage(arrays)
         self.negative_ratio = float(negative_ratio)
         self.sigma = float(sigma)
         self.seed = int(seed)
@@ -87,4 +98,5 @@ class PickPlaceDataset(Dataset):
             "pick": torch.from_numpy(np.asarray(pick, np.float32)),
             "place": torch.from_numpy(np.asarray(place, np.float32)),
             "negative": torch.tensor(negative),
+            "coverage": torch.tensor(float(self.coverage[index])),
         }

@@ -28,6 +28,9 @@ HEIGHT_RANGE = 0.05
 MAX_MASK_FRACTION = 0.9
 #: Fewest cloth pixels (of 64x64) an observation needs to be worth learning from.
 MIN_MASK_PIXELS = 4
+#: The nominal cloth's area in observation pixels: a 22 cm square seen in the 40 cm workspace
+#: (0.625 cm per pixel). Visible coverage, the cue a person folds by, is the mask's area over it.
+NOMINAL_CLOTH_PIXELS = (0.22 / 0.40 * 64) ** 2
 #: Largest fraction of cloth pixels without a depth reading that is filled from their neighbours;
 #: more than this is a hole in the depth image (glare, occlusion) and the frame is refused.
 MAX_MISSING_DEPTH = 0.02
@@ -49,6 +52,17 @@ class Observation:
     def height_m(self) -> np.ndarray:
         """Height above the table in metres (what `depth` encodes)."""
         return self.depth * np.float32(HEIGHT_RANGE)
+
+
+def visible_coverage(mask: np.ndarray, scale: np.ndarray | float = 1.0) -> np.ndarray:
+    """The cloth's visible coverage: mask pixels over `NOMINAL_CLOTH_PIXELS`, over the last two axes.
+
+    `scale` is an augmentation's image scale (`Transform.scale`): a sample scaled by s shows s**2
+    times its state's area, so dividing by it gives the coverage of the state itself, which is what
+    a network given the coverage must learn from.
+    """
+    area = np.asarray(mask, dtype=bool).sum(axis=(-2, -1)).astype(np.float64)
+    return (area / np.square(np.asarray(scale, dtype=np.float64)) / NOMINAL_CLOTH_PIXELS).astype(np.float32)
 
 
 def _fill_missing(height: np.ndarray, valid: np.ndarray, missing: np.ndarray) -> np.ndarray:

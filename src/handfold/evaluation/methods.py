@@ -21,6 +21,12 @@ them a rendered camera frame and the camera model, never the world.
   place for that pick from the same frame (`PickToPlacePolicy.place_given`). It separates the two halves of
   PickToPlace: if the full task still fails with the demonstrator's picks, the place prediction is
   what falls short, not the rule that picks.
+- **human_fold** and **human_smooth** are diagnostics too: they hand the task over between
+  PickToPlace and the demonstrator at the fold. In ``human_fold`` PickToPlace smooths until it
+  decides its first fold-like move (longer than `HANDOVER_MOVE_PX`), which is not made; the
+  demonstrator folds twice from there. In ``human_smooth`` the demonstrator smooths until it would
+  fold (its own coverage rule), and PickToPlace does the rest. Each says whether the student's
+  smoothing, or its folding, is what the full task lacks.
 
 Learned methods load their checkpoint with `handfold.models.load_checkpoint` (weights only).
 """
@@ -39,14 +45,19 @@ if TYPE_CHECKING:  # the policy module imports torch; methods import it only whe
     from ..policy import PickToPlacePolicy, Policy, PolicyAction
 
 #: Method names, in the order tables list them.
-METHODS = ("human", "picktoplace", "pickplace", "random", "human_pick", "oracle")
+METHODS = ("human", "picktoplace", "pickplace", "random", "human_pick", "human_fold", "human_smooth", "oracle")
 #: The methods of the paper's tables (and Random, the floor): what the protocol runs by default.
 PAPER_METHODS = ("human", "picktoplace", "pickplace", "random")
 #: How the paper (and the tables) name each method.
 METHOD_LABELS = {"human": "Human", "picktoplace": "PickToPlace", "pickplace": "Pick+Place", "random": "Random",
-                 "human_pick": "Human pick + PickToPlace place", "oracle": "Privileged planner"}
+                 "human_pick": "Human pick + PickToPlace place", "human_fold": "PickToPlace smooths, Human folds",
+                 "human_smooth": "Human smooths, PickToPlace folds", "oracle": "Privileged planner"}
 #: Learned method -> the checkpoint architecture it loads.
-LEARNED_METHODS = {"picktoplace": "picktoplace", "pickplace": "pickplace", "human_pick": "picktoplace"}
+LEARNED_METHODS = {"picktoplace": "picktoplace", "pickplace": "pickplace", "human_pick": "picktoplace",
+                   "human_fold": "picktoplace", "human_smooth": "picktoplace"}
+#: ``human_fold`` hands over at PickToPlace's first move longer than this (64x64 pixels, as
+#: `diagnostics.FOLD_MOVE_PX`): the demonstrator's pulls move 13 px, its folds 20-48.
+HANDOVER_MOVE_PX = 20.0
 #: Where the shipped checkpoints live (`handfold.io.shipped_data`: found from the package, not the working folder).
 CHECKPOINT_DIR = shipped_data() / "checkpoints"
 
@@ -225,6 +236,69 @@ class HumanPickActor:
         return record
 
 
+class HumanFoldActor:
+    """The ``human_fold`` diagnostic: PickToPlace smooths, the demonstrator folds.
+
+    Each step PickToPlace decides on the world's (noisy) camera frame; while its move is no longer
+    than `HANDOVER_MOVE_PX` it is executed as the learned policy's are. Its first longer move (its
+    own first fold, or a pull carried across the cloth) is not made: from then on the seeing
+    demonstrator, told to fold, folds twice (with the actions that are left) and finishes.
+    Records carry ``by`` ("picktoplace" or "human").
+    """
+
+    def __init__(self, world: ClothWorld, seed: int, max_actions: int, policy: "PickToPlacePolicy") -> None:
+        self.demonstrator = SeeingDemonstrator.for_world(world, seed=seed, max_actions=max_actions)
+        self.policy = policy
+        self.folding = False
+
+    def act(self, world: ClothWorld) -> dict | None:
+        if not self.folding:
+            action = self.policy.act(world.render(), world.camera)
+            move = np.subtract(action.decision.place, action.decision.pick)
+            if float(np.hypot(*move)) <= HANDOVER_MOVE_PX:
+                record, pick, place = policy_record(world, action)
+                world.pick_and_place(pick, place, float(action.grasp_width))
+                self.demonstrator.actions_taken += 1
+                return {**record, "by": "picktoplace"}
+            self.folding = True
+            self.demonstrator.phase = "fold1"
+            if self.demonstrator.done():
+                return None
+        action = self.demonstrator.step(world, noise=True)
+        return None if action is None else {**_demonstrated(action), "by": "human"}
+
+
+class HumanSmoothActor:
+    """The ``human_smooth`` diagnostic: the demonstrator smooths, PickToPlace folds.
+
+    Each step the seeing demonstrator decides on the world's (noisy) camera frame; while it would
+    pull, its pull is executed. Once it would fold (coverage reached, or only the folds' actions
+    left), PickToPlace acts on that same frame and on every frame after, for the actions that are
+    left. Records carry ``by`` ("human" or "picktoplace").
+    """
+
+    def __init__(self, world: ClothWorld, seed: int, max_actions: int, policy: "PickToPlacePolicy") -> None:
+        self.demonstrator = SeeingDemonstrator.for_world(world, seed=seed, max_actions=max_actions)
+        self.policy = policy
+        self.smoothing = True
+
+    def act(self, world: ClothWorld) -> dict | None:
+        from ..world import View
+
+        frame = world.render()
+        if self.smoothing:
+            intended = self.demonstrator.decide(View.of(frame))
+            if intended is not None and intended.phase == "smooth":
+                world.pick_and_place(intended.pick, intended.place, intended.grasp_width)
+                self.demonstrator.advance(intended)
+                return {**_demonstrated(intended), "by": "human"}
+            self.smoothing = False
+        action = self.policy.act(frame, world.camera)
+        record, pick, place = policy_record(world, action)
+        world.pick_and_place(pick, place, float(action.grasp_width))
+        return {**record, "by": "picktoplace"}
+
+
 def make_actor(method: str, world: ClothWorld, seed: int, max_actions: int, checkpoint: str | None = None,
                pick_rule: str | None = None, score_window: int | None = None) -> Actor:
     """The actor of `method` for one episode on `world` (seeded; `checkpoint` for learned methods,
@@ -242,4 +316,8 @@ def make_actor(method: str, world: ClothWorld, seed: int, max_actions: int, chec
         raise ValueError(f"method {method!r} needs a checkpoint (see resolve_checkpoint)")
     if method == "human_pick":
         return HumanPickActor(world, seed, max_actions, load_policy(method, checkpoint))
+    if method == "human_fold":
+        return HumanFoldActor(world, seed, max_actions, load_policy(method, checkpoint, pick_rule, score_window))
+    if method == "human_smooth":
+        return HumanSmoothActor(world, seed, max_actions, load_policy(method, checkpoint, pick_rule, score_window))
     return PolicyActor(load_policy(method, checkpoint, pick_rule, score_window))
