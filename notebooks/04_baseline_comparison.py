@@ -394,8 +394,6 @@ else:
 # `handfold evaluate --method human_smooth --task heldout --runs 20 --json OUT`.
 
 # %%
-from handfold.world import SeeingSettings
-
 handover = {}
 if handover_runs and "picktoplace" in checkpoints_used and "heldout" in results:
     shown = min(handover_runs, len(results["heldout"]["picktoplace"].records))
@@ -417,8 +415,8 @@ if handover_runs and "picktoplace" in checkpoints_used and "heldout" in results:
                    None) for r in handover["human_fold"].records]
     handed = [c for c in handed if c is not None]
     if handed:
-        print(f"human_fold: PickToPlace handed over at coverage {np.median(handed):.2f} (median of {len(handed)}); "
-              f"the demonstrator starts folding at {SeeingSettings().smooth_coverage:.2f}")
+        print(f"human_fold: PickToPlace handed the folds over at coverage {np.median(handed):.2f} "
+              f"(median of {len(handed)} episodes; the world's coverage, as in the tables)")
 else:
     print("left out (handover_runs = 0, no PickToPlace checkpoint, or no held-out task)")
 

@@ -491,7 +491,7 @@ def test_pick_place_dataset_items_negatives_and_workers(recordings, tmp_path):
     # each item's coverage is its action's state's, whatever scale its augmentation drew
     scales = load_dataset(tmp_path / "ds")["train"]["augmentation"][:, 3]
     original = float(ds[0]["coverage"])
-    assert original == pytest.approx(ds.mask[0].sum() / NOMINAL_CLOTH_PIXELS)
+    assert original == pytest.approx((ds.observation[0] > 0).sum() / NOMINAL_CLOTH_PIXELS)
     assert scales.min() < 0.9 and scales.max() > 1.1
     assert all(abs(float(ds[i]["coverage"]) - original) < 0.03 * original for i in range(len(ds)))
 

@@ -149,7 +149,7 @@ def _moves(record):
 def test_human_smooth_is_the_demonstrators_pulls_then_the_networks_actions(tmp_path):
     """On a crumpled start the first actions are the demonstrator's own pulls, on the same frames;
     on a smooth start, where the demonstrator would fold at once, every action is PickToPlace's,
-    the very actions of the picktoplace method."""
+    the very actions of the picktoplace method, each decided on the one frame the step rendered."""
     ckpt = _checkpoint(tmp_path, "picktoplace")
     mixed = run_episode(EpisodeSpec("human_smooth", "heldout", 0, 0, steps=5, checkpoint=ckpt))
     human = run_episode(EpisodeSpec("human", "heldout", 0, 0, steps=5))
@@ -162,34 +162,52 @@ def test_human_smooth_is_the_demonstrators_pulls_then_the_networks_actions(tmp_p
     assert [s.action["by"] for s in flat.steps[1:]] == ["picktoplace"] * 2
     assert _moves(flat) == _moves(learned)
     assert [s.action["place_px"] for s in flat.steps[1:]] == [s.action["place_px"] for s in learned.steps[1:]]
-
-
-def test_human_fold_hands_over_at_the_networks_first_long_move(tmp_path, monkeypatch):
-    """PickToPlace's moves up to HANDOVER_MOVE_PX are executed as its own (the picktoplace method's
-    actions, on the same frames); its first longer one is not, and the demonstrator folds with the
-    actions left."""
-    import handfold.evaluation.methods as methods
-
-    ckpt = _checkpoint(tmp_path, "picktoplace")
-    monkeypatch.setattr(methods, "HANDOVER_MOVE_PX", 1e9)  # never a long move: the network's episode
-    mixed = run_episode(EpisodeSpec("human_fold", "heldout", 0, 0, steps=2, checkpoint=ckpt))
-    learned = run_episode(EpisodeSpec("picktoplace", "heldout", 0, 0, steps=2, checkpoint=ckpt))
-    assert [s.action["by"] for s in mixed.steps[1:]] == ["picktoplace"] * 2 and _moves(mixed) == _moves(learned)
     world = ClothWorld(seed=0)
     world.set_state(initial_state(world, "smooth", 0, 0))
-    actor = make_actor("human_fold", world, 0, 2, ckpt)
-    first = actor.act(world)
-    assert first["by"] == "picktoplace"
-    monkeypatch.setattr(methods, "HANDOVER_MOVE_PX", -1.0)  # every move is long: hand over now
-    before = world.state.positions.copy()
-    second = actor.act(world)
+    seen = CameraOnlyWorld(world)
+    actor = make_actor("human_smooth", seen, 0, 3, ckpt)
+    for step in (1, 2):
+        record = actor.act(seen)
+        assert record["by"] == "picktoplace" and len(seen.frames) == step == len(seen.executed)
+
+
+def test_human_fold_hands_over_at_the_networks_first_long_move(tmp_path):
+    """PickToPlace's moves up to the handover length are executed as its own (the picktoplace
+    method's actions, on the same frames); its first longer one is not: on that frame the
+    demonstrator makes its first fold, and it folds with the actions left."""
+    from handfold.evaluation.methods import HANDOVER_MOVE_PX, HumanFoldActor
+
+    ckpt = _checkpoint(tmp_path, "picktoplace")
+    assert make_actor("human_fold", ClothWorld(seed=0), 0, 2, ckpt).handover_px == HANDOVER_MOVE_PX
+    policy = load_policy("human_fold", ckpt)
+    never, at_once = 1e9, -1.0
+    world = ClothWorld(seed=0)
+    world.set_state(initial_state(world, "heldout", 0, 0))
+    learned = make_actor("picktoplace", world, 0, 2, ckpt)
+    expected = [learned.act(world) for _ in range(2)]
+    world = ClothWorld(seed=0)
+    world.set_state(initial_state(world, "heldout", 0, 0))
+    actor = HumanFoldActor(world, 0, 2, policy, handover_px=never)
+    got = [actor.act(world) for _ in range(2)]
+    assert [r.pop("by") for r in got] == ["picktoplace"] * 2 and got == expected
+    assert actor.demonstrator.actions_taken == 2  # the demonstrator counts PickToPlace's actions
+    world = ClothWorld(seed=0)
+    world.set_state(initial_state(world, "smooth", 0, 0))
+    seen = CameraOnlyWorld(world)
+    actor = HumanFoldActor(seen, 0, 2, policy, handover_px=never)
+    assert actor.act(seen)["by"] == "picktoplace"
+    actor.handover_px = at_once
+    second = actor.act(seen)
     assert (second["by"], second["phase"]) == ("human", "fold1")
-    assert np.abs(world.state.positions - before).max() > 0.02  # the demonstrator's fold was made
-    assert actor.act(world) is None  # two actions in all: no second fold
-    monkeypatch.setattr(methods, "HANDOVER_MOVE_PX", -1.0)
-    folded = run_episode(EpisodeSpec("human_fold", "smooth", 0, 0, steps=4, checkpoint=ckpt))
-    assert [(s.action["by"], s.action["phase"]) for s in folded.steps[1:]] == [("human", "fold1"), ("human", "fold2")]
-    assert folded.stopped is not None
+    assert len(seen.frames) == len(seen.executed) == 2  # one frame a step; the long move not made
+    assert seen.executed[1] == (second["pick_xy"], second["place_xy"], second["grasp_width"])
+    assert actor.act(seen) is None  # two actions in all: no second fold
+    world = ClothWorld(seed=0)
+    world.set_state(initial_state(world, "smooth", 0, 0))
+    actor = HumanFoldActor(world, 0, 4, policy, handover_px=at_once)
+    folded = [actor.act(world) for _ in range(3)]
+    assert [(r["by"], r["phase"]) for r in folded[:2]] == [("human", "fold1"), ("human", "fold2")]
+    assert folded[2] is None
 
 
 def test_same_seeds_give_the_same_json_serial_and_parallel(tmp_path):

@@ -60,6 +60,11 @@ def test_coverage_channel_is_the_observations_own_coverage_unless_given(architec
     with torch.no_grad():
         assert torch.equal(model(*args), model(*args, own))
         assert (model(*args, own + 0.3) - model(*args)).abs().max() > 1e-4
+    with pytest.raises(ValueError, match="one value per observation"):
+        model(*args, own[:1])
+    plain = build_model(ModelConfig(architecture=architecture, width=4, depth=1), seed=0)
+    with pytest.raises(ValueError, match="no coverage input"):
+        plain(*args, own)
 
 
 def test_configs_saved_before_the_context_branch_still_load():

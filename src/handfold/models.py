@@ -162,13 +162,19 @@ class _Model(nn.Module):
                coverage: torch.Tensor | None = None) -> torch.Tensor:
         """The body's input: the observation, the pick channel (PickToPlace), and with
         `config.coverage` a constant plane of each sample's visible coverage: `coverage` (N,) where
-        given (training: the unscaled state's), else the observation's own (its pixels above 0)."""
+        given (training: the unscaled state's), else the observation's own (its cloth pixels, those
+        above 0, over `NOMINAL_CLOTH_PIXELS`; `dataset.loader.sample_coverage` counts the same)."""
         parts = [observation] if pick_map is None else [observation, pick_map]
+        if coverage is not None and not self.config.coverage:
+            raise ValueError("this network has no coverage input (ModelConfig.coverage is False)")
         if self.config.coverage:
+            n = observation.shape[0]
             if coverage is None:
-                coverage = (observation > 0).sum(dim=(1, 2, 3)).to(observation.dtype) / NOMINAL_CLOTH_PIXELS
-            plane = coverage.to(observation.dtype).reshape(-1, 1, 1, 1).expand(-1, 1, *observation.shape[-2:])
-            parts.append(plane)
+                coverage = (observation > 0).sum(dim=(1, 2, 3), dtype=torch.float32) / NOMINAL_CLOTH_PIXELS
+            elif tuple(coverage.shape) != (n,):
+                raise ValueError(f"coverage must be ({n},), one value per observation, got {tuple(coverage.shape)}")
+            plane = coverage.to(device=observation.device, dtype=observation.dtype).reshape(n, 1, 1, 1)
+            parts.append(plane.expand(n, 1, *observation.shape[-2:]))
         return torch.cat(parts, dim=1) if len(parts) > 1 else observation
 
 

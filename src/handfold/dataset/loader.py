@@ -32,9 +32,13 @@ from .heatmaps import HEATMAP_SIGMA, NEGATIVE_MIN_DISTANCE, gaussian_heatmap, ra
 
 
 def sample_coverage(arrays) -> np.ndarray:
-    """(N,) float32: each stored sample's visible coverage with its augmentation's image scale undone."""
+    """(N,) float32: each stored sample's visible coverage with its augmentation's image scale undone.
+
+    Cloth pixels are those of the observation above 0, as a network with the coverage input counts
+    them at test time (`models._Model.inputs`), not the mask (a depth noise draw can clip a cloth
+    pixel's height to 0)."""
     scale = np.asarray(arrays["augmentation"])[:, TRANSFORM_FIELDS.index("scale")] if len(arrays["pick"]) else 1.0
-    return visible_coverage(arrays["mask"], scale)
+    return visible_coverage(np.asarray(arrays["observation"]) > 0, scale)
 
 
 class PickPlaceDataset(Dataset):

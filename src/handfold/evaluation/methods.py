@@ -25,7 +25,7 @@ them a rendered camera frame and the camera model, never the world.
   PickToPlace and the demonstrator at the fold. In ``human_fold`` PickToPlace smooths until it
   decides its first fold-like move (longer than `HANDOVER_MOVE_PX`), which is not made; the
   demonstrator folds twice from there. In ``human_smooth`` the demonstrator smooths until it would
-  fold (its own coverage rule), and PickToPlace does the rest. Each says whether the student's
+  fold (its coverage rule, the fold reserve, or no gap worth a pull), and PickToPlace does the rest. Each says whether the student's
   smoothing, or its folding, is what the full task lacks.
 
 Learned methods load their checkpoint with `handfold.models.load_checkpoint` (weights only).
@@ -241,40 +241,48 @@ class HumanFoldActor:
 
     Each step PickToPlace decides on the world's (noisy) camera frame; while its move is no longer
     than `HANDOVER_MOVE_PX` it is executed as the learned policy's are. Its first longer move (its
-    own first fold, or a pull carried across the cloth) is not made: from then on the seeing
-    demonstrator, told to fold, folds twice (with the actions that are left) and finishes.
-    Records carry ``by`` ("picktoplace" or "human").
+    own first fold, or a pull carried across the cloth) is not made: on that same frame the seeing
+    demonstrator, told to fold, decides its first fold, and it folds with the actions that are left
+    and finishes. Records carry ``by`` ("picktoplace" or "human").
     """
 
-    def __init__(self, world: ClothWorld, seed: int, max_actions: int, policy: "PickToPlacePolicy") -> None:
+    def __init__(self, world: ClothWorld, seed: int, max_actions: int, policy: "PickToPlacePolicy",
+                 handover_px: float = HANDOVER_MOVE_PX) -> None:
         self.demonstrator = SeeingDemonstrator.for_world(world, seed=seed, max_actions=max_actions)
         self.policy = policy
+        self.handover_px = float(handover_px)
         self.folding = False
 
     def act(self, world: ClothWorld) -> dict | None:
+        from ..world import View
+
+        frame = world.render()
         if not self.folding:
-            action = self.policy.act(world.render(), world.camera)
+            action = self.policy.act(frame, world.camera)
             move = np.subtract(action.decision.place, action.decision.pick)
-            if float(np.hypot(*move)) <= HANDOVER_MOVE_PX:
+            if float(np.hypot(*move)) <= self.handover_px:
                 record, pick, place = policy_record(world, action)
                 world.pick_and_place(pick, place, float(action.grasp_width))
                 self.demonstrator.actions_taken += 1
                 return {**record, "by": "picktoplace"}
             self.folding = True
             self.demonstrator.phase = "fold1"
-            if self.demonstrator.done():
-                return None
-        action = self.demonstrator.step(world, noise=True)
-        return None if action is None else {**_demonstrated(action), "by": "human"}
+        intended = self.demonstrator.decide(View.of(frame))
+        if intended is None:
+            return None
+        world.pick_and_place(intended.pick, intended.place, intended.grasp_width)
+        self.demonstrator.advance(intended)
+        return {**_demonstrated(intended), "by": "human"}
 
 
 class HumanSmoothActor:
     """The ``human_smooth`` diagnostic: the demonstrator smooths, PickToPlace folds.
 
     Each step the seeing demonstrator decides on the world's (noisy) camera frame; while it would
-    pull, its pull is executed. Once it would fold (coverage reached, or only the folds' actions
-    left), PickToPlace acts on that same frame and on every frame after, for the actions that are
-    left. Records carry ``by`` ("human" or "picktoplace").
+    pull, its pull is executed. Once it would fold (its visible coverage reached, only the folds'
+    actions left, or no gap of its square worth a pull), PickToPlace acts on that same frame and on
+    every frame after, for the actions that are left. Records carry ``by`` ("human" or
+    "picktoplace").
     """
 
     def __init__(self, world: ClothWorld, seed: int, max_actions: int, policy: "PickToPlacePolicy") -> None:
@@ -317,7 +325,7 @@ def make_actor(method: str, world: ClothWorld, seed: int, max_actions: int, chec
     if method == "human_pick":
         return HumanPickActor(world, seed, max_actions, load_policy(method, checkpoint))
     if method == "human_fold":
-        return HumanFoldActor(world, seed, max_actions, load_policy(method, checkpoint, pick_rule, score_window))
+        return HumanFoldActor(world, seed, max_actions, load_policy(method, checkpoint))
     if method == "human_smooth":
-        return HumanSmoothActor(world, seed, max_actions, load_policy(method, checkpoint, pick_rule, score_window))
+        return HumanSmoothActor(world, seed, max_actions, load_policy(method, checkpoint))
     return PolicyActor(load_policy(method, checkpoint, pick_rule, score_window))
