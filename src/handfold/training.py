@@ -271,12 +271,14 @@ def _collate(dataset: PickPlaceDataset, indices: np.ndarray, device: torch.devic
 
 
 def _loss(model, batch: dict[str, torch.Tensor]) -> torch.Tensor:
-    """BCE with logits: PickToPlace's place map given the pick; Pick+Place's pick and place maps."""
+    """BCE with logits: PickToPlace's place map given the pick; Pick+Place's pick and place maps.
+    A network with the coverage input is fed each sample's unscaled coverage."""
+    coverage = batch["coverage"] if model.config.coverage else None
     if model.config.architecture == "pickplace":
-        logits = model(batch["observation"], coverage=batch["coverage"])
+        logits = model(batch["observation"], coverage=coverage)
         return (F.binary_cross_entropy_with_logits(logits[:, :1], batch["pick_map"]) +
                 F.binary_cross_entropy_with_logits(logits[:, 1:], batch["target"]))
-    return F.binary_cross_entropy_with_logits(model(batch["observation"], batch["pick_map"], batch["coverage"]),
+    return F.binary_cross_entropy_with_logits(model(batch["observation"], batch["pick_map"], coverage),
                                               batch["target"])
 
 
@@ -326,7 +328,7 @@ def place_given_pick_error(model, stored: StoredDataset, batch_size: int = 64) -
             picks = np.rint(val["pick"][part].astype(np.float64))
             obs = torch.from_numpy(val["observation"][part].astype(np.float32))[:, None]
             maps = torch.from_numpy(gaussian_heatmaps(picks, size, sigma))[:, None]
-            cover = torch.from_numpy(coverage[part]).to(device)
+            cover = torch.from_numpy(coverage[part]).to(device) if model.config.coverage else None
             logits = model(obs.to(device), maps.to(device), cover)[:, 0].flatten(1)
             flat = logits.argmax(dim=1).cpu().numpy()
             found = np.stack([flat % size, flat // size], axis=1).astype(np.float64)
