@@ -142,6 +142,20 @@ def policy_record(world: ClothWorld, action: "PolicyAction") -> tuple[dict, np.n
     return record, pick, place
 
 
+def _execute_policy_action(world: ClothWorld, action: "PolicyAction") -> dict:
+    """Execute a policy's action on `world` (clipped into the table); its episode record."""
+    record, pick, place = policy_record(world, action)
+    world.pick_and_place(pick, place, float(action.grasp_width))
+    return record
+
+
+def _execute_demonstrated(world: ClothWorld, demonstrator: SeeingDemonstrator, intended) -> dict:
+    """Execute the demonstrator's decided action, count it as done; its episode record."""
+    world.pick_and_place(intended.pick, intended.place, intended.grasp_width)
+    demonstrator.advance(intended)
+    return _demonstrated(intended)
+
+
 class PolicyActor:
     """Runs a `handfold.policy.Policy` (learned or random) on the world's camera frames: the policy
     is handed a rendered frame and the camera model, never the world."""
@@ -155,10 +169,7 @@ class PolicyActor:
         Raises `ObservationError` when the frame gives no observation, and `SimulationError` (the
         cloth left as it was) when the action would make the simulation diverge.
         """
-        action = self.policy.act(world.render(), world.camera)
-        record, pick, place = policy_record(world, action)
-        world.pick_and_place(pick, place, float(action.grasp_width))
-        return record
+        return _execute_policy_action(world, self.policy.act(world.render(), world.camera))
 
 
 def _demonstrated(action) -> dict:
@@ -261,8 +272,7 @@ class HumanFoldActor:
             action = self.policy.act(frame, world.camera)
             move = np.subtract(action.decision.place, action.decision.pick)
             if float(np.hypot(*move)) <= self.handover_px:
-                record, pick, place = policy_record(world, action)
-                world.pick_and_place(pick, place, float(action.grasp_width))
+                record = _execute_policy_action(world, action)
                 self.demonstrator.actions_taken += 1
                 return {**record, "by": "picktoplace"}
             self.folding = True
@@ -270,9 +280,7 @@ class HumanFoldActor:
         intended = self.demonstrator.decide(View.of(frame))
         if intended is None:
             return None
-        world.pick_and_place(intended.pick, intended.place, intended.grasp_width)
-        self.demonstrator.advance(intended)
-        return {**_demonstrated(intended), "by": "human"}
+        return {**_execute_demonstrated(world, self.demonstrator, intended), "by": "human"}
 
 
 class HumanSmoothActor:
@@ -297,14 +305,9 @@ class HumanSmoothActor:
         if self.smoothing:
             intended = self.demonstrator.decide(View.of(frame))
             if intended is not None and intended.phase == "smooth":
-                world.pick_and_place(intended.pick, intended.place, intended.grasp_width)
-                self.demonstrator.advance(intended)
-                return {**_demonstrated(intended), "by": "human"}
+                return {**_execute_demonstrated(world, self.demonstrator, intended), "by": "human"}
             self.smoothing = False
-        action = self.policy.act(frame, world.camera)
-        record, pick, place = policy_record(world, action)
-        world.pick_and_place(pick, place, float(action.grasp_width))
-        return {**record, "by": "picktoplace"}
+        return {**_execute_policy_action(world, self.policy.act(frame, world.camera)), "by": "picktoplace"}
 
 
 def make_actor(method: str, world: ClothWorld, seed: int, max_actions: int, checkpoint: str | None = None,
