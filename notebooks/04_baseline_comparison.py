@@ -389,21 +389,25 @@ else:
 # fold-like move (longer than 20 px); that move is not made, and the demonstrator folds twice from
 # there. In `human_smooth` the demonstrator smooths until it would fold, and PickToPlace does the
 # rest. If handing the folds to the demonstrator adds successes, PickToPlace's folds are what fail;
-# if handing it the smoothing does, its smoothing is. Both run from the first held-out starts, the
-# ones PickToPlace and the Human ran above. From the shell:
-# `handfold evaluate --method human_smooth --task heldout --runs 20 --json OUT`.
+# if handing it the smoothing does, its smoothing is. A third, `human_pick_smooth`, splits the
+# smoothing itself: the demonstrator picks every pull and PickToPlace places it, and the
+# demonstrator decides when to fold and folds, so only the pulls' places are the network's. All
+# three run from the first held-out starts, the ones PickToPlace and the Human ran above. From the
+# shell: `handfold evaluate --method human_smooth --task heldout --runs 20 --json OUT`.
 
 # %%
 handover = {}
 if handover_runs and "picktoplace" in checkpoints_used and "heldout" in results:
     shown = min(handover_runs, len(results["heldout"]["picktoplace"].records))
-    for method in ("human_fold", "human_smooth"):
+    for method in ("human_fold", "human_smooth", "human_pick_smooth"):
         handover[method] = evaluate(method, "heldout", runs=shown, steps=steps, seed=seed,
                                     checkpoint=checkpoints_used["picktoplace"], workers=workers)
     rows = ["| who smooths, who folds | successes | 95% interval | IoU | ISC |", "|---|---|---|---|---|"]
     alone = {m: results["heldout"][m].records[:shown] for m in ("picktoplace", "human") if m in results["heldout"]}
     named = [("PickToPlace, PickToPlace", alone.get("picktoplace")), ("PickToPlace, Human", handover["human_fold"].records),
-             ("Human, PickToPlace", handover["human_smooth"].records), ("Human, Human", alone.get("human"))]
+             ("Human, PickToPlace", handover["human_smooth"].records),
+             ("Human's picks and PickToPlace's places, Human", handover["human_pick_smooth"].records),
+             ("Human, Human", alone.get("human"))]
     for name, records in named:
         if records:
             s = summarize(records)
@@ -422,11 +426,13 @@ else:
 
 # %% [markdown]
 # On the shipped checkpoint, from the 40 held-out starts 140-179 (docs/design.md, section 6),
-# PickToPlace alone succeeded 7 times, with the demonstrator's folds 8 times, and with the
-# demonstrator's smoothing 19 times; from the 20 starts here, 9, 6 and 12 times. The demonstrator's
-# folds do not rescue PickToPlace's smoothing, while PickToPlace folds about half of the cloths the
-# demonstrator smoothed: what it lacks from crumpled is smoothing. It hands over at a coverage near
-# 0.8, and from there even the demonstrator's folds rarely succeed.
+# PickToPlace alone succeeded 7 times, with the demonstrator's folds 8 times, with the
+# demonstrator's smoothing 19 times, and with the demonstrator's picks for its pulls (and its folds)
+# 11 times; from the 20 starts here, 9, 6, 12 and 3 times. The demonstrator's folds do not rescue
+# PickToPlace's smoothing, while PickToPlace folds about half of the cloths the demonstrator
+# smoothed: what it lacks from crumpled is smoothing. It hands over at a coverage near 0.8, and from
+# there even the demonstrator's folds rarely succeed. Even on the teacher's picks its places do not
+# smooth well enough: about once an episode it carries a pull across the cloth.
 
 # %% [markdown]
 # ## 9. More demonstrations

@@ -171,6 +171,25 @@ def test_human_smooth_is_the_demonstrators_pulls_then_the_networks_actions(tmp_p
         assert record["by"] == "picktoplace" and len(seen.frames) == step == len(seen.executed)
 
 
+def test_human_pick_smooth_is_human_pick_for_the_pulls_and_the_demonstrators_own_folds(tmp_path):
+    """While the demonstrator pulls, each action is human_pick's (its pick, the network's place, on
+    the same frames); once it would fold it makes its own folds: from a smooth start the episode is
+    the Human's, move for move."""
+    ckpt = _checkpoint(tmp_path, "picktoplace")
+    mixed = run_episode(EpisodeSpec("human_pick_smooth", "heldout", 0, 0, steps=4, checkpoint=ckpt))
+    picked = run_episode(EpisodeSpec("human_pick", "heldout", 0, 0, steps=4, checkpoint=ckpt))
+    actions = [dict(s.action) for s in mixed.steps[1:]]
+    pulls = sum(a["phase"] == "smooth" for a in actions)
+    assert pulls >= 2 and all(a.pop("by") == "picktoplace" for a in actions[:pulls])
+    assert actions[:pulls] == [s.action for s in picked.steps[1:pulls + 1]]
+    assert np.linalg.norm(np.subtract(actions[0]["place_px"], actions[0]["human_place_px"])) > 3  # not its own place
+    flat = run_episode(EpisodeSpec("human_pick_smooth", "smooth", 0, 0, steps=3, checkpoint=ckpt))
+    human = run_episode(EpisodeSpec("human", "smooth", 0, 0, steps=3))
+    assert [(s.action["by"], s.action["phase"]) for s in flat.steps[1:]] == [("human", "fold1"), ("human", "fold2")]
+    assert _moves(flat) == _moves(human) and flat.stopped is not None
+    assert [s.coverage for s in flat.steps] == [s.coverage for s in human.steps]
+
+
 def test_human_fold_hands_over_at_the_networks_first_long_move(tmp_path):
     """PickToPlace's moves up to the handover length are executed as its own (the picktoplace
     method's actions, on the same frames); its first longer one is not: on that frame the
@@ -689,8 +708,8 @@ class CameraOnlyWorld:
         raise AssertionError(f"a camera-based method read world.{name}")
 
 
-@pytest.mark.parametrize("method", ["picktoplace", "pickplace", "human_pick", "human_fold", "human_smooth", "random",
-                                    "human"])
+@pytest.mark.parametrize("method", ["picktoplace", "pickplace", "human_pick", "human_pick_smooth", "human_fold",
+                                    "human_smooth", "random", "human"])
 def test_camera_based_methods_never_read_the_worlds_state(tmp_path, method):
     """The learned methods (and Random and Human) decide from a rendered frame and the camera only:
     made and run on a world that refuses every other read, they look, act, and execute what they

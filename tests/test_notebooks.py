@@ -186,9 +186,9 @@ def _check_baseline_comparison(doc: dict, params: dict, out: Path) -> None:
     peak = doc["peak_score"]  # the same held-out starts with the paper's pick score
     assert (peak["task"], peak["episodes"], peak["score_window"]) == ("heldout", params["peak_score_runs"], PEAK_WINDOW)
     assert [e.score_window for e in evaluations if e.method == "picktoplace"] == [SCORE_WINDOW] * len(tasks)
-    handed = doc["handover"]  # the first held-out starts, handed over at the fold each way
+    handed = doc["handover"]  # the first held-out starts, handed over at the fold each way, and the pulls split
     assert {m: (h["task"], h["episodes"]) for m, h in handed.items()} == \
-        {m: ("heldout", params["handover_runs"]) for m in ("human_fold", "human_smooth")}
+        {m: ("heldout", params["handover_runs"]) for m in ("human_fold", "human_smooth", "human_pick_smooth")}
     assert set(doc["first_fold_iou"]) == {"picktoplace", "pickplace"}
     assert all(len(v) == max(params["runs"], 3) and all(0 < x <= 1 for x in v) for v in doc["first_fold_iou"].values())
 

@@ -20,7 +20,10 @@ them a rendered camera frame and the camera model, never the world.
   chooses the pick it would make on the frame it is shown, and PickToPlace's network chooses the
   place for that pick from the same frame (`PickToPlacePolicy.place_given`). It separates the two halves of
   PickToPlace: if the full task still fails with the demonstrator's picks, the place prediction is
-  what falls short, not the rule that picks.
+  what falls short, not the rule that picks. **human_pick_smooth** does the same for the smoothing
+  pulls only: the demonstrator picks each pull, the network places it, and the demonstrator decides
+  when to fold and folds itself, so the only thing of the network's in the episode is where each
+  pull goes.
 - **human_fold** and **human_smooth** are diagnostics too: they hand the task over between
   PickToPlace and the demonstrator at the fold. In ``human_fold`` PickToPlace smooths until it
   decides its first fold-like move (longer than `HANDOVER_MOVE_PX`), which is not made; the
@@ -45,16 +48,19 @@ if TYPE_CHECKING:  # the policy module imports torch; methods import it only whe
     from ..policy import PickToPlacePolicy, Policy, PolicyAction
 
 #: Method names, in the order tables list them.
-METHODS = ("human", "picktoplace", "pickplace", "random", "human_pick", "human_fold", "human_smooth", "oracle")
+METHODS = ("human", "picktoplace", "pickplace", "random", "human_pick", "human_pick_smooth", "human_fold",
+           "human_smooth", "oracle")
 #: The methods of the paper's tables (and Random, the floor): what the protocol runs by default.
 PAPER_METHODS = ("human", "picktoplace", "pickplace", "random")
 #: How the paper (and the tables) name each method.
 METHOD_LABELS = {"human": "Human", "picktoplace": "PickToPlace", "pickplace": "Pick+Place", "random": "Random",
-                 "human_pick": "Human pick + PickToPlace place", "human_fold": "PickToPlace smooths, Human folds",
+                 "human_pick": "Human pick + PickToPlace place",
+                 "human_pick_smooth": "Human pulls' picks + PickToPlace places, Human folds",
+                 "human_fold": "PickToPlace smooths, Human folds",
                  "human_smooth": "Human smooths, PickToPlace folds", "oracle": "Privileged planner"}
 #: Learned method -> the checkpoint architecture it loads.
 LEARNED_METHODS = {"picktoplace": "picktoplace", "pickplace": "pickplace", "human_pick": "picktoplace",
-                   "human_fold": "picktoplace", "human_smooth": "picktoplace"}
+                   "human_pick_smooth": "picktoplace", "human_fold": "picktoplace", "human_smooth": "picktoplace"}
 #: ``human_fold`` hands over at PickToPlace's first move longer than this (64x64 pixels, as
 #: `diagnostics.FOLD_MOVE_PX`): the demonstrator's pulls move 13 px, its folds 20-48.
 HANDOVER_MOVE_PX = 20.0
@@ -223,15 +229,20 @@ class HumanPickActor:
         self.policy = policy
 
     def act(self, world: ClothWorld) -> dict | None:
-        from ..dataset import ObservationGeometry, observe_frame, snap_to_mask
-        from ..policy import policy_action
         from ..world import View
 
-        demonstrator = self.demonstrator
         frame = world.render()
-        intended = demonstrator.decide(View.of(frame))
+        intended = self.demonstrator.decide(View.of(frame))
         if intended is None:
             return None
+        return self._placed_by_network(world, frame, intended)
+
+    def _placed_by_network(self, world: ClothWorld, frame, intended) -> dict:
+        """Execute the network's place for the demonstrator's pick of `intended`, both seen on `frame`;
+        the demonstrator counts it as its own action. Its episode record."""
+        from ..dataset import ObservationGeometry, observe_frame, snap_to_mask
+        from ..policy import policy_action
+
         camera = world.camera
         observation = observe_frame(frame, camera)
         geometry = ObservationGeometry.of(camera, self.policy.size)
@@ -243,8 +254,30 @@ class HumanPickActor:
         record.update({"phase": intended.phase, "pick_snap_px": snapped, "human_place_xy": intended.place.tolist(),
                        "human_place_px": [float(v) for v in intended_px]})
         world.pick_and_place(pick, place, float(action.grasp_width))
-        demonstrator.advance(intended)
+        self.demonstrator.advance(intended)
         return record
+
+
+class HumanPickSmoothActor(HumanPickActor):
+    """The ``human_pick_smooth`` diagnostic: ``human_pick`` for the smoothing only.
+
+    The demonstrator picks each smoothing pull on the frame it is shown and PickToPlace's network
+    places it (as `HumanPickActor`); when the demonstrator would fold, it makes its own fold on
+    that frame, and its second. So the demonstrator chooses the picks and when to fold, and folds;
+    only the pulls' places are the network's. Records carry ``by`` ("picktoplace" for a place the
+    network chose, "human" for a fold).
+    """
+
+    def act(self, world: ClothWorld) -> dict | None:
+        from ..world import View
+
+        frame = world.render()
+        intended = self.demonstrator.decide(View.of(frame))
+        if intended is None:
+            return None
+        if intended.phase != "smooth":
+            return {**_execute_demonstrated(world, self.demonstrator, intended), "by": "human"}
+        return {**self._placed_by_network(world, frame, intended), "by": "picktoplace"}
 
 
 class HumanFoldActor:
@@ -327,6 +360,8 @@ def make_actor(method: str, world: ClothWorld, seed: int, max_actions: int, chec
         raise ValueError(f"method {method!r} needs a checkpoint (see resolve_checkpoint)")
     if method == "human_pick":
         return HumanPickActor(world, seed, max_actions, load_policy(method, checkpoint))
+    if method == "human_pick_smooth":
+        return HumanPickSmoothActor(world, seed, max_actions, load_policy(method, checkpoint))
     if method == "human_fold":
         return HumanFoldActor(world, seed, max_actions, load_policy(method, checkpoint))
     if method == "human_smooth":

@@ -68,7 +68,8 @@ SNAPSHOT_SIZE = 128
 #: The methods, slowest episode first: a pool of workers starts the long episodes first so that
 #: none is left running alone at the end (the measured seconds behind the order: docs/design.md,
 #: section 8).
-SLOWEST_FIRST = ("human_pick", "human_fold", "oracle", "picktoplace", "human_smooth", "human", "random", "pickplace")
+SLOWEST_FIRST = ("human_pick", "human_pick_smooth", "human_fold", "oracle", "picktoplace", "human_smooth", "human", "random",
+                 "pickplace")
 FORMAT = "handfold-evaluation"
 PROTOCOL_FORMAT = "handfold-evaluation-protocol"
 VERSION = 1
