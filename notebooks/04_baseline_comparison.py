@@ -58,7 +58,7 @@ seed = 0
 checkpoints = {"picktoplace": "../data/checkpoints/picktoplace.pt", "pickplace": "../data/checkpoints/pickplace.pt"}
 human_pick_runs = 2         # section 8: full-task runs per configuration with the demonstrator's picks (0: skip)
 peak_score_runs = 20        # section 8: held-out starts PickToPlace also runs with the paper's peak pick score (0: skip)
-handover_runs = 20          # section 8: held-out starts run handed over at the fold, each way (0: skip)
+handover_runs = 20          # section 8: held-out starts handed over at the fold each way, and on the teacher's pull picks (0: skip)
 dataset_dir = None          # section 8: if None, notebook 02's dataset in output_dir, built from `diagnostic_episodes` if missing
 diagnostic_episodes = "../data/episodes/*.json"  # section 8: what the dataset is built from if missing
 diagnostic_actions = None   # section 8: actions per split scored given their demonstrated pick (None: all)
@@ -432,7 +432,9 @@ else:
 # PickToPlace's smoothing, while PickToPlace folds about half of the cloths the demonstrator
 # smoothed: what it lacks from crumpled is smoothing. It hands over at a coverage near 0.8, and from
 # there even the demonstrator's folds rarely succeed. Even on the teacher's picks its places do not
-# smooth well enough: about once an episode it carries a pull across the cloth.
+# smooth well enough: about once an episode it carries a pull across the cloth. (On the 20 starts
+# here the teacher's picks do worse than PickToPlace's own, 3 against 9; on 140-179, better, 11
+# against 7: 20 or 40 starts cannot rank two ways of smoothing this close.)
 
 # %% [markdown]
 # ## 9. More demonstrations

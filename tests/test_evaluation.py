@@ -182,6 +182,8 @@ def test_human_pick_smooth_is_human_pick_for_the_pulls_and_the_demonstrators_own
     pulls = sum(a["phase"] == "smooth" for a in actions)
     assert pulls >= 2 and all(a.pop("by") == "picktoplace" for a in actions[:pulls])
     assert actions[:pulls] == [s.action for s in picked.steps[1:pulls + 1]]
+    assert len(actions) > pulls  # the fold reserve: then the demonstrator's own folds
+    assert all(a["by"] == "human" and a["phase"] != "smooth" and "place_px" not in a for a in actions[pulls:])
     assert np.linalg.norm(np.subtract(actions[0]["place_px"], actions[0]["human_place_px"])) > 3  # not its own place
     flat = run_episode(EpisodeSpec("human_pick_smooth", "smooth", 0, 0, steps=3, checkpoint=ckpt))
     human = run_episode(EpisodeSpec("human", "smooth", 0, 0, steps=3))

@@ -67,7 +67,7 @@ HELDOUT_SEED = 40000
 SNAPSHOT_SIZE = 128
 #: The methods, slowest episode first: a pool of workers starts the long episodes first so that
 #: none is left running alone at the end (the measured seconds behind the order: docs/design.md,
-#: section 8).
+#: section 8; the handover diagnostics are placed beside their nearest measured method, unmeasured).
 SLOWEST_FIRST = ("human_pick", "human_pick_smooth", "human_fold", "oracle", "picktoplace", "human_smooth", "human", "random",
                  "pickplace")
 FORMAT = "handfold-evaluation"
