@@ -540,8 +540,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("evaluate", help="run a method closed-loop in the cloth world with the paper's protocol")
     p.add_argument("--method", required=True, help="human (the seeing demonstrator), picktoplace, pickplace, random, oracle (the privileged "
                         "planner), or the diagnostics human_pick (the demonstrator's pick, PickToPlace's place), "
-                        "human_pick_smooth (the same for the pulls only; the demonstrator folds), human_fold (PickToPlace smooths, the demonstrator folds) and human_smooth (the "
-                        "demonstrator smooths, PickToPlace folds)")
+                        "human_pick_smooth (the same for the pulls only; the demonstrator folds), human_fold "
+                        "(PickToPlace smooths, the demonstrator folds) and human_smooth (the demonstrator smooths, "
+                        "PickToPlace folds)")
     p.add_argument("--task", default="full", help="full (from the crumpled configurations), smooth, or heldout "
                                                   "(each run from its own crumpled seed no demonstration uses)")
     p.add_argument("--runs", type=_COUNT, default=5, help="runs per initial configuration")

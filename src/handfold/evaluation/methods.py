@@ -235,6 +235,11 @@ class HumanPickActor:
         intended = self.demonstrator.decide(View.of(frame))
         if intended is None:
             return None
+        return self._execute(world, frame, intended)
+
+    def _execute(self, world: ClothWorld, frame, intended) -> dict:
+        """Execute the demonstrator's decided action `intended` on `frame`: every one with the
+        network's place (`_placed_by_network`)."""
         return self._placed_by_network(world, frame, intended)
 
     def _placed_by_network(self, world: ClothWorld, frame, intended) -> dict:
@@ -268,13 +273,8 @@ class HumanPickSmoothActor(HumanPickActor):
     network chose, "human" for a fold).
     """
 
-    def act(self, world: ClothWorld) -> dict | None:
-        from ..world import View
-
-        frame = world.render()
-        intended = self.demonstrator.decide(View.of(frame))
-        if intended is None:
-            return None
+    def _execute(self, world: ClothWorld, frame, intended) -> dict:
+        """A fold as the demonstrator decided it; a pull with the network's place."""
         if intended.phase != "smooth":
             return {**_execute_demonstrated(world, self.demonstrator, intended), "by": "human"}
         return {**self._placed_by_network(world, frame, intended), "by": "picktoplace"}
