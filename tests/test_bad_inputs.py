@@ -77,6 +77,8 @@ OPTIONS = [
     (["demonstrate", "--seed", "9" * 400], "--seed"),
     (["synthesize", "--episodes", "0"], "--episodes"),
     (["synthesize", "--workers", "-2"], "--workers"),
+    (["record-corrections", "--checkpoint", "c.pt", "--out", "o", "--keep", "1.5"], "--keep"),
+    (["record-corrections", "--checkpoint", "c.pt", "--out", "o", "--visits", "0"], "--visits"),
     (["build-dataset", "e.json", "--out", "o", "--augment", "0"], "--augment"),
     (["build-dataset", "e.json", "--out", "o", "--max-snap", "nan"], "--max-snap"),
     (["build-dataset", "e.json", "--out", "o", "--min-move", "-1"], "--min-move"),

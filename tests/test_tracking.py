@@ -13,7 +13,7 @@ import pytest
 
 from handfold.tracking import (HAND_SIZE_MEMORY, Episode, HandTrack, PinchEvent, TrackerConfig, TrackingError,
                                TrackingWarning, bridge_gaps, detect_pinches, extract_episode, hand_size,
-                               merge_short_releases, pinch_point, plausible_hands, select_hand,
+                               merge_short_releases, pinch_point, plausible_hands, scene_cuts, select_hand,
                                still_runs, track_hands, track_recording)
 
 RECORDINGS = Path(__file__).resolve().parents[1] / "data" / "recordings"
@@ -119,6 +119,34 @@ def test_pixel_mode_like_the_papers_code():
 def test_still_runs_need_no_hand_and_no_motion():
     track = fake_track([1.1] * 5, still_before=8, still_after=3)
     assert still_runs(track, threshold=0.5, min_frames=6) == [(0, 8)]
+
+
+def test_a_scene_changed_with_no_hand_moving_takes_the_view_before_it_away():
+    """Two actions with a cut between them (the cloth moved out of view): the second action's view
+    before is the still scene after the cut; where MediaPipe reads a motionless "hand" on the cloth
+    after the cut, that scene is no still run, and the view before the cut is refused, not taken."""
+    action = [1.1] * 5 + [0.3] * 6 + [1.1] * 5
+    frames = [None] * 10 + action + [None] * 10 + [None] * 10 + action + [None] * 10
+    cut = 10 + len(action) + 10
+
+    def track(phantom: bool) -> HandTrack:
+        seen = [g is not None or (phantom and cut < k < cut + 10) for k, g in enumerate(frames)]
+        lm = np.stack([hand(1.1 if g is None else g) if s else np.full((21, 2), np.nan) for g, s in zip(frames, seen)])
+        detected = np.array(seen)
+        motion = np.where([g is not None for g in frames], 5.0, 0.1)
+        motion[cut] = 60.0  # the whole cloth changes in one frame
+        return HandTrack(lm, detected, detected.astype(int), np.where(detected, 0.95, np.nan), motion, (240, 320))
+
+    plain = track(phantom=False)
+    runs = still_runs(plain, 1.5, 6)
+    assert scene_cuts(plain, runs, 1.5, 6) == [cut]
+    steps = extract_episode(plain).steps
+    assert [s.before_interval for s in steps] == [[0, 10], [cut + 1, cut + 10]] and all(s.complete for s in steps)
+    with pytest.warns(TrackingWarning, match="scene changed at frame"):
+        steps = extract_episode(track(phantom=True)).steps
+    assert steps[0].complete and steps[1].observation_before is None and steps[1].observation_after is not None
+    # a hand coming into view keeps the image changing: no cut where a still scene ends with it
+    assert scene_cuts(fake_track(action), still_runs(fake_track(action), 1.5, 6), 1.5, 6) == []
 
 
 def test_pinch_point_offset_moves_along_the_hand():

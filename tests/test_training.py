@@ -10,7 +10,7 @@ import torch
 
 from handfold.dataset import AugmentConfig, DatasetConfig, build_dataset, load_dataset
 from handfold.models import CheckpointError, ModelConfig, build_model, load_checkpoint
-from handfold.training import TrainConfig, _batch_indices, averaged_decay, epoch_pool, fold_samples, lr_at, run_paths, train
+from handfold.training import FOLD_LABEL_PX, TrainConfig, _batch_indices, averaged_decay, epoch_pool, fold_samples, lr_at, run_paths, train
 
 EPISODES = Path(__file__).resolve().parents[1] / "data" / "episodes"
 TINY = TrainConfig(model=ModelConfig(width=4, depth=2), steps=12, validate_every=6, validation_samples=2,
@@ -118,8 +118,8 @@ def test_edge_negatives_reach_the_training_batches(tiny_dataset, tmp_path, monke
 
 
 def test_fold_repeats_weight_each_epoch_towards_the_folds(tiny_dataset):
-    """A fold (an episode's last two steps) appears `fold_repeats` times per epoch, a pull once; with
-    1 the batches are the ones drawn before the option existed."""
+    """A fold (a move over FOLD_LABEL_PX: in a demonstration its last two steps) appears `fold_repeats`
+    times per epoch, a pull once; with 1 the batches are the ones drawn before the option existed."""
     arrays = tiny_dataset["train"]
     folds = fold_samples(tiny_dataset)
     steps = {i: e["steps"] for i, e in enumerate(tiny_dataset.manifest["episodes"])}
@@ -138,6 +138,33 @@ def test_fold_repeats_weight_each_epoch_towards_the_folds(tiny_dataset):
         TrainConfig(fold_repeats=0)
     with pytest.raises(ValueError, match="fold_repeats"):
         TrainConfig(fold_repeats=1.5)
+
+
+def test_a_fold_is_told_by_its_move_wherever_it_comes_in_its_episode():
+    """A correction recording's folds need not be its last steps: the rule reads each action's move on its
+    unaugmented sample (an augmented copy, scaled or turned, has another), and an empty split has none."""
+
+    class Stored:
+        manifest = {"episodes": [{"steps": 5}]}
+
+        def __init__(self, arrays):
+            self.arrays = arrays
+
+        def __getitem__(self, split):
+            return self.arrays
+
+    identity = [0, 0, 0, 1, 1, 0]
+    arrays = {"action_episode": np.zeros(3, np.int64), "action_step": np.array([0, 1, 2]),
+              "action": np.array([0, 0, 1, 1, 2, 2]),
+              "augmentation": np.array([identity, [0.5, 0, 0, 1, 1, 0], identity, [0.5, 0, 0, 1, 1, 0], identity,
+                                        [0, 0, 0, 0.5, 0.5, 0]], np.float32),
+              "pick": np.array([[10, 10], [10, 10], [10, 10], [10, 10], [30, 30], [30, 30]], np.float32),
+              "place": np.array([[50, 10], [20, 10], [20, 10], [60, 10], [30, 44], [30, 37]], np.float32)}
+    # action 0 moves 40 px (a fold at step 0 of 5), action 1 10 px, action 2 14 px: a pull at the end
+    assert fold_samples(Stored(arrays)).tolist() == [True, True, False, False, False, False]
+    assert FOLD_LABEL_PX == 25.0
+    empty = {k: v[:0] for k, v in arrays.items()}
+    assert fold_samples(Stored(empty)).tolist() == []
 
 
 def test_fold_repeats_reach_the_training_batches(tiny_dataset, tmp_path, monkeypatch):

@@ -4,6 +4,8 @@
     handfold demonstrate --seed 3        one scripted demonstration in the cloth world
     handfold synthesize --episodes 15 --seed 0 --out data/recordings
                                          record rendered-hand demonstration videos
+    handfold record-corrections --checkpoint CKPT --episodes 60 --seed 63000 --out DIR
+                                         the demonstrator's moves on the cloths a student leaves (videos)
     handfold track RECORDING [--out episode.json]
                                          MediaPipe hand tracking -> pick-and-place episode
     handfold import-realsense FILE --out DIR
@@ -167,6 +169,24 @@ def _demonstrate(args: argparse.Namespace) -> int:
         rc = _save_or_keep("demonstrate", args.json, lambda path: write_json_atomic(path, summary, indent=2), summary)
     print(json.dumps({k: summary[k] for k in ("seed", "demonstrator", "actions", "isc", "iou", "success")}))
     return rc
+
+
+def _record_corrections(args: argparse.Namespace) -> int:
+    from .models import CheckpointError
+    from .synthetic.corrections import record_correction_set
+
+    command = (f"handfold record-corrections --checkpoint {args.checkpoint} --episodes {args.episodes} "
+               f"--seed {args.seed} --visits {args.visits} --keep {args.keep} --out {args.out}")
+    try:
+        summary = record_correction_set(args.out, args.checkpoint, args.episodes, args.seed, visits=args.visits,
+                                        keep_demonstrated=args.keep, workers=args.workers,
+                                        overwrite=args.overwrite, command=command)
+    except (ValueError, OSError, RuntimeError, CheckpointError) as err:
+        return _refuse("record-corrections", err)
+    actions = sum(s.get("actions", 0) for s in summary["summaries"])
+    print(json.dumps({"out": summary["out"], "episodes": summary["episodes"], "recorded": summary["recorded"],
+                      "demonstrated_actions": actions}))
+    return 0
 
 
 def _synthesize(args: argparse.Namespace) -> int:
@@ -461,6 +481,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="seeing (default; made the shipped recordings): acts on camera frames alone; "
                         "oracle: the privileged planner that reads the particles")
     p.set_defaults(func=_synthesize)
+    p = sub.add_parser("record-corrections",
+                       help="record the demonstrator's moves, by hand, on the cloths a PickToPlace student leaves")
+    p.add_argument("--checkpoint", required=True, help="the student: a PickToPlace checkpoint")
+    p.add_argument("--episodes", type=_COUNT, default=60)
+    p.add_argument("--seed", type=_SEED, default=63000, help="crumpled seed of the first recording; the next count up")
+    p.add_argument("--out", required=True, help="folder for correction_NNN recordings and index.json")
+    p.add_argument("--visits", type=_COUNT, default=15, help="the student's turns per recording")
+    p.add_argument("--keep", type=option(float, minimum=0, maximum=1), default=0.3,
+                   help="share of the demonstrated pulls that stand (the student's move is made otherwise)")
+    p.add_argument("--workers", type=_COUNT, default=1, help="recordings made in parallel processes")
+    p.add_argument("--overwrite", action="store_true", help="re-record recordings that already exist")
+    p.set_defaults(func=_record_corrections)
     p = sub.add_parser("track", help="track the hand in a recording and extract its pick-and-place actions")
     p.add_argument("recording", help="a recording folder or a plain video file")
     p.add_argument("--out", help="episode JSON to write (default: RECORDING/episode.json)")

@@ -67,7 +67,11 @@ class TrackerConfig:
     A grasp starts when the normalised distance stays below `grasp_threshold` and ends when it stays
     above `release_threshold`, for `debounce` frames each: a hysteresis, because MediaPipe's reading
     of a held pinch wavers. `still_difference` is the largest block-mean grey-level change between
-    frames that still counts as a still scene. The pick and place offsets (see `pinch_point`) are
+    frames that still counts as a still scene. A still scene that changes in one frame and is still
+    again at once (for `still_min_frames` frames, a hand seen or not) was changed by no hand in view:
+    the cloth was moved by someone out of view (a robot, in a correction recording) or the video was
+    cut (`scene_cuts`); an action whose still view before lies before such a change has no view of
+    the cloth it picked. The pick and place offsets (see `pinch_point`) are
     fitted by `benchmarks/tracking.py --fit-offset` on the shipped training recordings.
 
     `mirror`: MediaPipe also reads every frame mirrored left-right (a second tracker, in its own
@@ -481,6 +485,20 @@ def merge_short_releases(events: list[PinchEvent], max_gap: int) -> list[PinchEv
     return merged
 
 
+def scene_cuts(track: HandTrack, runs: Sequence[tuple[int, int]], threshold: float, min_frames: int) -> list[int]:
+    """Frames where a still, hand-free scene (the end of one of `runs`) changed and the image was
+    still again over the next `min_frames` frames: the cloth moved without a moving hand in view. A
+    hand entering keeps the image changing while it comes; MediaPipe can report a "hand" on a still
+    cloth, so the hand count is not consulted after the change."""
+    cuts = []
+    for _, end in runs:
+        after = track.motion[end + 1:end + 1 + min_frames]
+        if end < track.n_frames and track.motion[end] >= threshold and len(after) == min_frames \
+                and bool(np.all(after < threshold)):
+            cuts.append(int(end))
+    return cuts
+
+
 def still_runs(track: HandTrack, threshold: float, min_frames: int) -> list[tuple[int, int]]:
     """[start, end) intervals of >= `min_frames` frames with no hand and almost no image change."""
     still = (~track.present) & (track.hands == 0) & (track.motion < threshold)
@@ -757,6 +775,7 @@ def extract_episode(track: HandTrack, config: TrackerConfig | None = None, recor
                 warn(f"the grasp at frames {ev.close}-{ev.open} is not held like a pinch: {fault}; ignored")
         events = [ev for ev in events if faults.get(ev) is None]
     runs = still_runs(track, config.still_difference, config.still_min_frames)
+    cuts = scene_cuts(track, runs, config.still_difference, config.still_min_frames)
     steps: list[Step] = []
     for i, ev in enumerate(events):
         if ev.open is None:
@@ -778,7 +797,13 @@ def extract_episode(track: HandTrack, config: TrackerConfig | None = None, recor
         next_grasp = events[i + 1].close if i + 1 < len(events) else track.n_frames
         before = [r for r in runs if r[1] <= ev.close and r[0] > prev_release]
         after = [r for r in runs if r[0] >= ev.open and r[1] <= next_grasp]
-        if not before:
+        moved = [k for k in cuts if before and before[-1][1] <= k < ev.close]
+        if moved:
+            warn(f"action {len(steps) + 1} (grasp at frame {ev.close}): the scene changed at frame {moved[-1]} with no "
+                 "hand moving in view, after the last still, hand-free frame before the grasp; that view does not "
+                 "show the cloth the hand picked, so the action has no observation before it")
+            before = []
+        elif not before:
             warn(f"action {len(steps) + 1} (grasp at frame {ev.close}) has no still, hand-free frame before it: "
                  "the hand never left the view")
         if not after:

@@ -235,16 +235,24 @@ def pick_device(device: str | torch.device | None = None) -> torch.device:
     return chosen
 
 
+#: A demonstrated action that moves its pick more than this (64x64 pixels) is a fold (`fold_samples`).
+#: In the shipped episodes the seeing demonstrator's pulls move 8-19 px and its folds 31-49 px, so the
+#: rule marks exactly their last two steps; a correction recording's folds can come anywhere in it.
+FOLD_LABEL_PX = 25.0
+
+
 def fold_samples(stored: StoredDataset, split: str = "train") -> np.ndarray:
-    """Per sample of `split`, whether its action is a fold: one of its episode's last two tracked steps
-    (`evaluation.diagnostics.action_phases`)."""
-    from .evaluation.diagnostics import action_phases
+    """Per sample of `split`, whether its action is a fold: a move of more than `FOLD_LABEL_PX` from
+    the demonstrated pick to the place, measured on the action's unaugmented sample."""
+    from .evaluation.diagnostics import original_samples
 
     arrays = stored[split]
-    episodes = stored.manifest["episodes"]
-    phases = action_phases(arrays["action_step"], [episodes[int(e)]["steps"] for e in arrays["action_episode"]])
-    action_fold = np.array([phase != "smooth" for phase in phases], dtype=bool)
-    return action_fold[np.asarray(arrays["action"], np.int64)]
+    if len(arrays["action_episode"]) == 0:
+        return np.zeros(len(arrays["action"]), dtype=bool)
+    originals = original_samples(arrays)
+    move = np.linalg.norm(np.asarray(arrays["place"], np.float64)[originals]
+                          - np.asarray(arrays["pick"], np.float64)[originals], axis=1)
+    return (move > FOLD_LABEL_PX)[np.asarray(arrays["action"], np.int64)]
 
 
 def epoch_pool(folds: np.ndarray, fold_repeats: int) -> np.ndarray:

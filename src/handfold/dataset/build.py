@@ -207,8 +207,8 @@ def label_episode(episode_file: str | Path, config: DatasetConfig | None = None,
 
         if not step.complete:
             side = "before" if step.observation_before is None else "after"
-            drop(f"no still, hand-free observation {side} the action (the hand never left the view)",
-                 "no_observation")
+            drop(f"no still, hand-free observation {side} the action (the hand never left the view, or the "
+                 "scene changed with no hand in view after the last one)", "no_observation")
             continue
         if step.confidence < config.min_confidence:
             drop(f"tracking confidence {step.confidence:.2f} below min_confidence {config.min_confidence}",

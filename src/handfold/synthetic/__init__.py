@@ -4,6 +4,8 @@
 - `scene`: the hand rendered from the world's camera and composed with the cloth (depth, shadow);
 - `choreography`: how a person performs one pick-and-place, frame by frame;
 - `generate`: record episodes into recording folders (`handfold.recording`) with ground truth;
+- `corrections`: correction recordings, the demonstrator's moves by hand on the cloths a learned
+  student leaves (`handfold record-corrections`);
 - `gestures`: short clips of one posture over the cloth (a fist, a thumbs-up, pointing, an open
   palm, pinches that hold cloth), recorded the same way, to test the tracker's posture test.
 

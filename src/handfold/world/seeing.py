@@ -570,6 +570,12 @@ class SeeingDemonstrator:
         elif action.phase == "fold2":
             self.phase = "done"
 
+    def take_over_second_fold(self) -> None:
+        """Go on from a cloth someone else has folded once: the next action is the second fold, its
+        apex judged on the view alone (no crease of a first fold of its own is remembered)."""
+        self.phase = "fold2"
+        self.folding.crease = None
+
     def step(self, world, noise: bool = False) -> Action | None:
         """See `world` through its camera (noise-free, as the recordings store it, unless `noise`),
         choose, execute and count the next action."""
