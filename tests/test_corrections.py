@@ -57,6 +57,21 @@ def test_each_demonstration_starts_from_the_cloth_the_student_left(corrected):
         assert np.mean(changed > 0.003) > 0.01  # the person's result was put back and the student's move made
 
 
+def test_the_students_moves_are_made_on_its_own_cloth(corrected):
+    """With no demonstrated pull standing, the cloth is the student's moves alone: replaying them on
+    the crumpled start gives each move's recorded cloth (a person's move left in place would not)."""
+    from handfold.synthetic import RECORDING_CAMERA
+    from handfold.world.config import WorldConfig
+
+    folder, _, _, _ = corrected
+    gt = load_ground_truth(folder)
+    world = ClothWorld(WorldConfig(camera=RECORDING_CAMERA), seed=7)
+    world.set_state(crumpled(world, 7))
+    for move in gt["robot_moves"]:
+        world.pick_and_place(np.array(move["pick_xy"]), np.array(move["place_xy"]), move["grasp_width"])
+        assert world.measure().to_dict() == pytest.approx(move["metrics_after"], abs=1e-9)
+
+
 def test_a_correction_recording_tracks_and_labels_like_a_demonstration(corrected):
     """Every tracked step is one of the person's moves (never the student's, which no hand made);
     each step with a view before has it from after the student's last move, on the cloth the hand
@@ -77,6 +92,10 @@ def test_a_correction_recording_tracks_and_labels_like_a_demonstration(corrected
         assert gt["still_frames"][step.observation_before] == "1"
         earlier = [m["frame"] for m in gt["robot_moves"] if m["visit"] < truth["visit"]]
         assert max(earlier, default=-1) < step.observation_before < truth["pinch_close_frame"]
+        # and the view after is the person's result, before the student's move undoes it
+        undone = [m["frame"] for m in gt["robot_moves"] if m["visit"] == truth["visit"]]
+        if step.after_interval is not None and undone:
+            assert step.after_interval[1] <= undone[0]
     assert matched == sorted(set(matched)) and len(matched) >= len(gt["actions"]) - 1
     for move in gt["robot_moves"]:  # no tracked grasp spans a student's move
         assert not any(s.grasp_frame <= move["frame"] <= s.release_frame for s in episode.steps)

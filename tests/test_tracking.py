@@ -251,7 +251,7 @@ def test_track_cli_bad_input(tmp_path):
 
 def test_tracking_and_the_world_do_not_import_torch():
     code = ("import sys, handfold.tracking, handfold.recording, handfold.world, handfold.synthetic, "
-            "handfold.synthetic.gestures; "
+            "handfold.synthetic.gestures, handfold.synthetic.corrections; "
             "sys.exit('torch' in sys.modules)")
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
 

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -66,7 +67,6 @@ class CorrectionSpec:
     camera: CameraConfig = RECORDING_CAMERA
     timing: Timing = Timing()
     style: HandStyle | None = None  # None: drawn from the seed
-    leave_view: bool = True
 
     def __post_init__(self) -> None:
         if self.visits < 1:
@@ -87,6 +87,14 @@ def file_sha256(path: str | Path) -> str:
     return digest.hexdigest()
 
 
+def _decide(person: SeeingDemonstrator, view: View):
+    """The person's next action for `view`; None when finished or when the view shows no cloth."""
+    try:
+        return person.decide(view)
+    except ObservationError:
+        return None
+
+
 def record_corrections(spec: CorrectionSpec, out: str | Path, overwrite: bool = False, policy=None,
                        progress: Callable[[int], None] | None = None) -> dict:
     """Record one correction episode into the folder `out`; returns its summary.
@@ -96,15 +104,40 @@ def record_corrections(spec: CorrectionSpec, out: str | Path, overwrite: bool = 
     """
     from ..evaluation.methods import load_policy, policy_record
 
+    student_sha256 = file_sha256(spec.checkpoint)
     if policy is None:
         policy = load_policy("picktoplace", spec.checkpoint)
+    with _one_thread():
+        return _record(spec, out, overwrite, policy, policy_record, student_sha256, progress)
+
+
+@contextmanager
+def _one_thread():
+    """torch and OpenCV on one thread while a recording is made, as in an evaluation worker, so that
+    the student's decisions (and with them the recording) do not depend on how many run side by side."""
+    import cv2
+    import torch
+
+    threads, cv_threads = torch.get_num_threads(), cv2.getNumThreads()
+    torch.set_num_threads(1)
+    cv2.setNumThreads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
+        cv2.setNumThreads(cv_threads)
+
+
+def _record(spec: CorrectionSpec, out, overwrite: bool, policy, policy_record, student_sha256: str,
+            progress) -> dict:
+    """`record_corrections`' work, with the student loaded."""
     world = ClothWorld(WorldConfig(camera=spec.camera), seed=spec.seed)
     world.set_state(crumpled(world, spec.seed))
     person = SeeingDemonstrator.for_world(world, seed=spec.seed, max_actions=DEMONSTRATOR_BUDGET)
     rng = np.random.default_rng([spec.seed, 7])
     style = spec.style or HandStyle.random(rng)
     renderer = HandRenderer(world.camera, style)
-    chor = Choreographer(world.camera, renderer.kinematics, rng, spec.timing, spec.leave_view)
+    chor = Choreographer(world.camera, renderer.kinematics, rng, spec.timing, True)  # the hand leaves each time
     turns = np.random.default_rng([spec.seed, 13])
     camera = world.camera
     substep_dt = world.config.sim.dt * RECORD_EVERY
@@ -154,22 +187,20 @@ def record_corrections(spec: CorrectionSpec, out: str | Path, overwrite: bool = 
         still()
         for visit in range(spec.visits):
             view, coverage = look()
-            try:
-                intended = person.decide(view)
-            except ObservationError as err:
-                ending = f"the person could not act: {err}"
-                break
+            intended = _decide(person, view)
             if intended is None:
-                ending = "the person finished"
+                ending = "the person finished, or saw no cloth"
                 break
             if intended.phase != "smooth":  # the person would fold this cloth: both folds, then the end
-                ending = "the person folded"
+                ending = "the person's fold would make the simulation diverge"
                 if demonstrate(intended, visit, coverage, True):
                     person.advance(intended)
+                    ending = "the person folded once"
                     view, coverage = look()
-                    second = person.decide(view)
+                    second = _decide(person, view)
                     if second is not None and demonstrate(second, visit, coverage, True):
                         person.advance(second)
+                        ending = "the person folded"
                 break
             try:
                 student = policy.act(world.render(noise=True), camera)
@@ -203,10 +234,10 @@ def record_corrections(spec: CorrectionSpec, out: str | Path, overwrite: bool = 
             low, high = spec.handover_range
             if long_move and coverage >= spec.handover_from and low <= after_coverage <= high:
                 person.take_over_second_fold()
-                second = person.decide(after_view)
-                if second is not None:
-                    demonstrate(second, visit, after_coverage, True)
-                ending = "the person folded the student's fold again"
+                second = _decide(person, after_view)
+                ending = "the student folded; the person's second fold would not go"
+                if second is not None and demonstrate(second, visit, after_coverage, True):
+                    ending = "the person folded the student's fold again"
                 break
         ground_truth = {"seed": spec.seed, "actions": gt_actions, "robot_moves": robot_moves,
                         "still_intervals": stills, "ending": ending, "hand": style.to_dict(),
@@ -217,28 +248,34 @@ def record_corrections(spec: CorrectionSpec, out: str | Path, overwrite: bool = 
                                  "are (u, v) in this recording")}
         metadata = {"kind": "synthetic", "generator": "handfold.synthetic.corrections", "seed": spec.seed,
                     "demonstrator": "seeing", "student": {"checkpoint": str(spec.checkpoint),
-                                                          "sha256": file_sha256(spec.checkpoint)},
+                                                          "sha256": student_sha256},
                     "visits": spec.visits, "keep_demonstrated": spec.keep_demonstrated,
                     "fold_move_px": spec.fold_move_px, "handover_from": spec.handover_from,
                     "handover_range": list(spec.handover_range), "timing": spec.timing.to_dict(),
-                    "world": world.config.to_dict(), "hand": style.to_dict(), "leave_view": spec.leave_view}
+                    "world": world.config.to_dict(), "hand": style.to_dict()}
         writer.close(metadata=metadata, ground_truth=ground_truth)
     return {"path": str(out), "seed": spec.seed, "frames": writer.n_frames, "actions": len(gt_actions),
             "robot_moves": len(robot_moves), "ending": ending}
 
 
-def _complete(folder: Path, seed: int, sha256: str) -> bool:
+def _complete(folder: Path, spec: CorrectionSpec, sha256: str) -> bool:
+    """Whether `folder` holds a finished correction recording of `spec` (seed, settings) by this student."""
     meta = folder / "recording.json"
     if not meta.exists():
         return False
     try:
         source = json.loads(meta.read_text())["source"]
-        return source.get("seed") == seed and source.get("student", {}).get("sha256") == sha256
+        return (source.get("generator") == "handfold.synthetic.corrections" and source.get("seed") == spec.seed
+                and source.get("student", {}).get("sha256") == sha256 and source.get("visits") == spec.visits
+                and source.get("keep_demonstrated") == spec.keep_demonstrated
+                and source.get("fold_move_px") == spec.fold_move_px and source.get("handover_from") == spec.handover_from
+                and source.get("handover_range") == list(spec.handover_range))
     except (ValueError, KeyError, AttributeError):
         return False
 
 
 def _record_one(args: tuple) -> dict:
+    """One recording of a set (a worker process's job)."""
     spec, folder, overwrite = args
     return record_corrections(spec, folder, overwrite=overwrite)
 
@@ -249,8 +286,9 @@ def record_correction_set(out: str | Path, checkpoint: str | Path, episodes: int
     """Record `episodes` correction recordings (seeds `seed`, `seed`+1, ...) into `out`/correction_NNN.
 
     Recordings already complete for the same seed and student checkpoint are kept (an interrupted
-    run resumes); `out`/index.json, written last, marks every one for training (a student's cloths
-    validate nothing about the demonstrations).
+    run resumes, unless the settings differ); `out`/index.json, written last, lists them (their split
+    is "train": a student's cloths validate nothing about the demonstrations, and `handfold
+    build-dataset` validates on the names that sort last, the demonstrations' episode_NNN).
     """
     from tqdm import tqdm
 
@@ -265,11 +303,11 @@ def record_correction_set(out: str | Path, checkpoint: str | Path, episodes: int
     jobs, summaries = [], {}
     for k in range(episodes):
         folder = out / NAME.format(k)
-        if not overwrite and _complete(folder, seed + k, sha):
-            summaries[k] = {"path": str(folder), "seed": seed + k, "skipped": True}
-            continue
         spec = CorrectionSpec(seed=seed + k, checkpoint=str(checkpoint), visits=visits,
                               keep_demonstrated=keep_demonstrated)
+        if not overwrite and _complete(folder, spec, sha):
+            summaries[k] = {"path": str(folder), "seed": seed + k, "skipped": True}
+            continue
         jobs.append((k, (spec, folder, overwrite or folder.exists())))
     bar = tqdm(total=len(jobs), desc="recording corrections", unit="episode", disable=not progress)
     if workers > 1 and len(jobs) > 1:
