@@ -29,6 +29,7 @@ def corrected(tmp_path_factory):
     return folder, summary, episode, episode_file
 
 
+@pytest.mark.slow
 def test_the_student_moves_the_cloth_with_no_hand_in_view(corrected):
     folder, summary, _, _ = corrected
     gt = load_ground_truth(folder)
@@ -41,6 +42,7 @@ def test_the_student_moves_the_cloth_with_no_hand_in_view(corrected):
         assert gt["still_frames"][jump - 1] == "1" and gt["still_frames"][jump] == "0"
 
 
+@pytest.mark.slow
 def test_each_demonstration_starts_from_the_cloth_the_student_left(corrected):
     """After a turn the person's next move is shown on the student's cloth, not on its own result."""
     folder, _, _, _ = corrected
@@ -57,6 +59,7 @@ def test_each_demonstration_starts_from_the_cloth_the_student_left(corrected):
         assert np.mean(changed > 0.003) > 0.01  # the person's result was put back and the student's move made
 
 
+@pytest.mark.slow
 def test_the_students_moves_are_made_on_its_own_cloth(corrected):
     """With no demonstrated pull standing, the cloth is the student's moves alone: replaying them on
     the crumpled start gives each move's recorded cloth (a person's move left in place would not)."""
@@ -72,6 +75,7 @@ def test_the_students_moves_are_made_on_its_own_cloth(corrected):
         assert world.measure().to_dict() == pytest.approx(move["metrics_after"], abs=1e-9)
 
 
+@pytest.mark.slow
 def test_a_correction_recording_tracks_and_labels_like_a_demonstration(corrected):
     """Every tracked step is one of the person's moves (never the student's, which no hand made);
     each step with a view before has it from after the student's last move, on the cloth the hand
@@ -127,6 +131,7 @@ def test_correction_specs_and_the_command_refuse_bad_input(tmp_path):
     assert done.returncode == 2 and "not 'picktoplace'" in done.stderr and not out.exists()
 
 
+@pytest.mark.slow
 def test_the_index_marks_every_correction_for_training(tmp_path):
     from handfold.synthetic.corrections import record_correction_set
 
