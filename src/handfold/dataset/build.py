@@ -40,6 +40,7 @@ import numpy as np
 
 from .. import checks
 from ..geometry import OBSERVATION_SIZE, ObservationGeometry
+from ..io import file_sha256
 from .augment import AugmentConfig, augment_action
 from .heatmaps import HEATMAP_SIGMA
 from .labels import EROSION_PX, snap_to_mask
@@ -138,13 +139,6 @@ class EpisodeLabels:
     dropped: list[dict]
     geometry: ObservationGeometry
 
-
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def resolve_recording(recording: str, episode_file: Path) -> Path:
@@ -420,7 +414,7 @@ def build_dataset(episodes: Sequence[str | Path], out: str | Path, config: Datas
         "observation_size": OBSERVATION_SIZE, "height_range_m": HEIGHT_RANGE, "heatmap_sigma": HEATMAP_SIGMA,
         "config": config.to_dict(),
         "episodes": [{"name": e.name, "split": split[e.name], "episode_file": e.episode_file,
-                      "episode_sha256": _sha256(Path(e.episode_file)), "recording": e.recording,
+                      "episode_sha256": file_sha256(Path(e.episode_file)), "recording": e.recording,
                       "workspace_crop": list(e.geometry.crop), "steps": e.steps, "actions": len(e.actions),
                       "dropped": len(e.dropped)} for e in labels],
         "counts": {**{s: {"episodes": sum(split[n] == s for n in names), "actions": len(per_split[s]),
@@ -442,7 +436,7 @@ def build_dataset(episodes: Sequence[str | Path], out: str | Path, config: Datas
         for s in SPLITS:
             path = tmp / f"{s}.npz"
             _write_npz(path, arrays[s])
-            manifest["files"][f"{s}.npz"] = {"sha256": _sha256(path), "bytes": path.stat().st_size}
+            manifest["files"][f"{s}.npz"] = {"sha256": file_sha256(path), "bytes": path.stat().st_size}
         (tmp / MANIFEST).write_text(json.dumps(manifest, indent=1))
         os.chmod(tmp, 0o755)
         old = None
@@ -528,7 +522,7 @@ def load_dataset(path: str | Path, verify: bool = True) -> StoredDataset:
             if size != expected["bytes"]:
                 raise DatasetError(f"{file} has {size} bytes but the manifest says {expected['bytes']}: "
                                    "truncated or replaced; rebuild the dataset")
-            if _sha256(file) != expected["sha256"]:
+            if file_sha256(file) != expected["sha256"]:
                 raise DatasetError(f"{file} does not match the sha256 in the manifest: corrupt or modified")
         try:
             with np.load(file, allow_pickle=False) as data:

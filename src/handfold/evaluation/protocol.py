@@ -30,7 +30,6 @@ Episodes run in `workers` processes ('spawn' context: numba and torch are not fo
 
 from __future__ import annotations
 
-import hashlib
 import multiprocessing
 import os
 import sys
@@ -43,6 +42,7 @@ from typing import Iterator, Mapping, Sequence
 
 import numpy as np
 
+from ..io import file_sha256
 from ..world import (EVALUATION_SEEDS, ClothState, ClothWorld, Metrics, SimulationError, crumpled,
                      episode_success, evaluation_configuration, smooth)
 from .methods import METHOD_LABELS, METHODS, PAPER_METHODS, check_method, make_actor, resolve_checkpoint
@@ -351,13 +351,6 @@ def run_episodes(specs: Sequence[EpisodeSpec], workers: int | None = None, progr
     return records
 
 
-def _sha256(path: str | Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
 
 def _mean(values: Sequence[float]) -> float | None:
     return float(np.mean(values)) if len(values) else None
@@ -540,7 +533,7 @@ def evaluate_protocol(methods: Sequence[str] = PAPER_METHODS, tasks: Sequence[st
         mine = records[position:position + len(specs)]
         position += len(specs)
         out[task][method] = Evaluation(method, task, mine, runs_of[task], configs, steps, seed, resolved[method],
-                                       _sha256(resolved[method]) if resolved[method] else None, wall,
+                                       file_sha256(resolved[method]) if resolved[method] else None, wall,
                                        _pick_rule(method, pick_rule), _score_window(method, score_window), first_run)
     return out
 

@@ -23,7 +23,6 @@ only tests and benchmarks read.
 
 from __future__ import annotations
 
-import hashlib
 import json
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -33,13 +32,13 @@ from typing import Callable
 import numpy as np
 
 from ..dataset.observation import ObservationError
-from ..io import write_json_atomic
+from ..io import file_sha256, write_json_atomic
 from ..world import ClothWorld, SeeingDemonstrator, crumpled
 from ..world.config import CameraConfig, WorldConfig
 from ..world.physics import SimulationError
 from ..world.seeing import View
 from .choreography import Choreographer, Timing
-from .generate import RECORD_EVERY, RECORDING_CAMERA, FrameEmitter, _gt_point
+from .generate import RECORD_EVERY, RECORDING_CAMERA, FrameEmitter, _gt_point, run_recording_jobs
 from .hand import HandStyle
 from .scene import HandRenderer
 
@@ -78,15 +77,6 @@ class CorrectionSpec:
             raise ValueError(f"handover_range must be (low, high) with 0 <= low <= high, got {self.handover_range}")
 
 
-def file_sha256(path: str | Path) -> str:
-    """The sha256 of a file's bytes (a checkpoint's identity in the recording's metadata)."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 def _decide(person: SeeingDemonstrator, view: View):
     """The person's next action for `view`; None when finished or when the view shows no cloth."""
     try:
@@ -102,13 +92,13 @@ def record_corrections(spec: CorrectionSpec, out: str | Path, overwrite: bool = 
     `policy` may pass the student already loaded (from `spec.checkpoint`); `progress` is called with
     the number of frames rendered since its last call.
     """
-    from ..evaluation.methods import load_policy, policy_record
+    from ..evaluation.methods import load_policy
 
     student_sha256 = file_sha256(spec.checkpoint)
     if policy is None:
         policy = load_policy("picktoplace", spec.checkpoint)
     with _one_thread():
-        return _record(spec, out, overwrite, policy, policy_record, student_sha256, progress)
+        return _record(spec, out, overwrite, policy, student_sha256, progress)
 
 
 @contextmanager
@@ -128,9 +118,10 @@ def _one_thread():
         cv2.setNumThreads(cv_threads)
 
 
-def _record(spec: CorrectionSpec, out, overwrite: bool, policy, policy_record, student_sha256: str,
-            progress) -> dict:
+def _record(spec: CorrectionSpec, out, overwrite: bool, policy, student_sha256: str, progress) -> dict:
     """`record_corrections`' work, with the student loaded."""
+    from ..evaluation.methods import policy_record
+
     world = ClothWorld(WorldConfig(camera=spec.camera), seed=spec.seed)
     world.set_state(crumpled(world, spec.seed))
     person = SeeingDemonstrator.for_world(world, seed=spec.seed, max_actions=DEMONSTRATOR_BUDGET)
@@ -290,8 +281,6 @@ def record_correction_set(out: str | Path, checkpoint: str | Path, episodes: int
     is "train": a student's cloths validate nothing about the demonstrations, and `handfold
     build-dataset` validates on the names that sort last, the demonstrations' episode_NNN).
     """
-    from tqdm import tqdm
-
     from ..models import load_checkpoint
 
     if episodes < 1:
@@ -309,19 +298,7 @@ def record_correction_set(out: str | Path, checkpoint: str | Path, episodes: int
             summaries[k] = {"path": str(folder), "seed": seed + k, "skipped": True}
             continue
         jobs.append((k, (spec, folder, overwrite or folder.exists())))
-    bar = tqdm(total=len(jobs), desc="recording corrections", unit="episode", disable=not progress)
-    if workers > 1 and len(jobs) > 1:
-        import multiprocessing as mp
-
-        with mp.get_context("spawn").Pool(min(workers, len(jobs))) as pool:
-            for (k, _), summary in zip(jobs, pool.imap(_record_one, [j for _, j in jobs])):
-                summaries[k] = summary
-                bar.update(1)
-    else:
-        for k, job in jobs:
-            summaries[k] = _record_one(job)
-            bar.update(1)
-    bar.close()
+    summaries.update(run_recording_jobs(jobs, _record_one, workers, "recording corrections", progress))
     index = {"format": "handfold-recordings", "kind": "corrections", "command": command, "seed": seed,
              "demonstrator": "seeing", "student": {"checkpoint": str(checkpoint), "sha256": sha},
              "episodes": [{"name": NAME.format(k), "seed": seed + k, "split": "train"} for k in range(episodes)]}

@@ -248,6 +248,29 @@ def _record_one(args: tuple) -> dict:
     return record_episode(spec, folder, overwrite=overwrite)
 
 
+def run_recording_jobs(jobs: list[tuple[int, tuple]], record_one: Callable[[tuple], dict], workers: int,
+                       desc: str, progress: bool) -> dict[int, dict]:
+    """Run `record_one` on each (key, job) of `jobs`, in up to `workers` spawned processes
+    (`record_one` must be a module-level function), with a progress bar; key -> its summary."""
+    from tqdm import tqdm
+
+    summaries: dict[int, dict] = {}
+    bar = tqdm(total=len(jobs), desc=desc, unit="episode", disable=not progress)
+    if workers > 1 and len(jobs) > 1:
+        import multiprocessing as mp
+
+        with mp.get_context("spawn").Pool(min(workers, len(jobs))) as pool:
+            for (k, _), summary in zip(jobs, pool.imap(record_one, [j for _, j in jobs])):
+                summaries[k] = summary
+                bar.update(1)
+    else:
+        for k, job in jobs:
+            summaries[k] = record_one(job)
+            bar.update(1)
+    bar.close()
+    return summaries
+
+
 def record_demonstrations(out: str | Path, episodes: int, seed: int = 0, validation: int | None = None,
                           max_actions: int = 15, workers: int = 1, overwrite: bool = False,
                           progress: bool = True, command: str | None = None,
@@ -258,8 +281,6 @@ def record_demonstrations(out: str | Path, episodes: int, seed: int = 0, validat
     `validation` episodes (default: a third, as the paper's 10 + 5) are marked for validation in
     `out`/index.json, which is written last.
     """
-    from tqdm import tqdm
-
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     if demonstrator not in DEMONSTRATORS:
@@ -277,19 +298,7 @@ def record_demonstrations(out: str | Path, episodes: int, seed: int = 0, validat
             continue
         spec = EpisodeSpec(seed=seed + k, max_actions=max_actions, demonstrator=demonstrator)
         jobs.append((k, (spec, folder, overwrite or folder.exists())))
-    bar = tqdm(total=len(jobs), desc="recording demonstrations", unit="episode", disable=not progress)
-    if workers > 1 and len(jobs) > 1:
-        import multiprocessing as mp
-
-        with mp.get_context("spawn").Pool(min(workers, len(jobs))) as pool:
-            for (k, _), summary in zip(jobs, pool.imap(_record_one, [j for _, j in jobs])):
-                summaries[k] = summary
-                bar.update(1)
-    else:
-        for k, job in jobs:
-            summaries[k] = _record_one(job)
-            bar.update(1)
-    bar.close()
+    summaries.update(run_recording_jobs(jobs, _record_one, workers, "recording demonstrations", progress))
     index = {"format": "handfold-recordings", "command": command, "seed": seed, "demonstrator": demonstrator,
              "episodes": [{"name": _episode_name(k), "seed": seed + k,
                            "split": "validation" if k >= episodes - n_val else "train"} for k in range(episodes)]}
