@@ -139,7 +139,7 @@ def test_the_index_marks_every_correction_for_training(tmp_path):
                                     progress=False)
     index = json.loads((tmp_path / "set" / "index.json").read_text())
     assert [e["split"] for e in index["episodes"]] == ["train"] and index["kind"] == "corrections"
-    gt = load_ground_truth(tmp_path / "set" / "correction_000")
+    gt = load_ground_truth(tmp_path / "set" / "correction_7")
     assert summary["summaries"][0]["actions"] == len(gt["actions"]) >= 1
     # a second run finds the recording complete for this student and keeps it
     again = record_correction_set(tmp_path / "set", STUDENT, 1, seed=7, visits=1, keep_demonstrated=1.0,

@@ -1,6 +1,7 @@
 """handfold.dataset: observations, labels, augmentation (each transform), heatmaps, storage, loader."""
 
 import json
+import shutil
 from dataclasses import replace
 from pathlib import Path
 import subprocess
@@ -444,6 +445,20 @@ def test_bad_episode_input_is_a_clear_error(recordings, tmp_path):
         build_dataset(episodes[:1], tmp_path / "ds", SMALL)  # validation=1 of 1 episode
     with pytest.raises(DatasetError, match="does not exist"):
         build_dataset([tmp_path / "missing.json"], tmp_path / "ds", SMALL)
+
+
+def test_two_recordings_of_one_name_are_refused_by_name(recordings, tmp_path):
+    """Two rounds of recordings in different folders but with the same folder names would share an
+    episode name (the split and the augmentation stream key on it): refused, naming the clash."""
+    root, episodes = recordings
+    shutil.copytree(root / "episode_a", tmp_path / "round2" / "episode_a")
+    data = json.loads(episodes[0].read_text())
+    data["recording"] = str(tmp_path / "round2" / "episode_a")
+    twin = tmp_path / "twin.json"
+    twin.write_text(json.dumps(data))
+    with pytest.raises(DatasetError, match=r"1 recording name\(s\).*episode_a: .*round2"):
+        build_dataset([*episodes, twin], tmp_path / "ds", SMALL)
+    assert not (tmp_path / "ds").exists()
 
 
 def test_cli_build_dataset(recordings, tmp_path, capsys):

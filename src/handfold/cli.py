@@ -486,7 +486,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--checkpoint", required=True, help="the student: a PickToPlace checkpoint")
     p.add_argument("--episodes", type=_COUNT, default=60)
     p.add_argument("--seed", type=_SEED, default=63000, help="crumpled seed of the first recording; the next count up")
-    p.add_argument("--out", required=True, help="folder for correction_NNN recordings and index.json")
+    p.add_argument("--out", required=True, help="folder for the correction_SEED recordings and index.json")
     p.add_argument("--visits", type=_COUNT, default=15, help="the student's turns per recording")
     p.add_argument("--keep", type=option(float, minimum=0, maximum=1), default=0.3,
                    help="share of the demonstrated pulls that stand (the student's move is made otherwise)")
@@ -558,8 +558,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="share of the negative picks drawn along the cloth's outline, where demonstrated picks lie "
                         "(default 0: anywhere on the cloth, as the paper)")
     p.add_argument("--fold-repeats", type=_COUNT, default=1,
-                   help="times each fold sample (an episode's last two steps) appears per epoch, against once for a "
-                        "smoothing pull (default 1, as the paper)")
+                   help="times each fold sample (a move over 25 px of 64, training.FOLD_LABEL_PX) appears per epoch, "
+                        "against once for a smoothing pull (default 1, as the paper)")
     p.add_argument("--seed", type=_SEED, default=0)
     p.add_argument("--precision", default="float32", choices=["float32", "bfloat16"],
                    help="bfloat16: forward pass under bfloat16 autocast, ~1.5x faster on CPUs with AMX")

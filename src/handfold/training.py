@@ -74,7 +74,7 @@ class TrainConfig:
     #: share of the negatives drawn from the band along the cloth's outline (`dataset.edge_band`), where
     #: every demonstrated pick lies; the rest anywhere on the cloth (the paper's)
     edge_negatives: float = 0.0
-    #: times each sample of a fold (an episode's last two steps) appears in a training epoch, against
+    #: times each sample of a fold (a move over `FOLD_LABEL_PX`, `fold_samples`) appears in a training epoch, against
     #: once for a smoothing pull: ten demonstrations hold 20 folds against about 90 pulls, and the
     #: policy must rank a fold's place map above every pull's on a smooth cloth. The copies are
     #: alike within an epoch (a sample's negative draw is seeded by epoch and index), so they weigh

@@ -382,7 +382,10 @@ def build_dataset(episodes: Sequence[str | Path], out: str | Path, config: Datas
         labels.append(label_episode(path, config))
     names = [e.name for e in labels]
     if len(set(names)) != len(names):
-        raise DatasetError(f"two episodes come from recordings with the same name: {sorted(names)}")
+        clashes = {n: [e.recording for e in labels if e.name == n] for n in sorted(set(names)) if names.count(n) > 1}
+        shown = "; ".join(f"{n}: {', '.join(paths)}" for n, paths in list(clashes.items())[:3])
+        raise DatasetError(f"{len(clashes)} recording name(s) come from more than one recording ({shown}); a dataset "
+                           "names an episode by its recording's folder, so rename one of each pair")
     order = sorted(range(len(labels)), key=lambda k: names[k])
     labels = [labels[k] for k in order]
     names = [e.name for e in labels]

@@ -45,9 +45,11 @@ from .scene import HandRenderer
 #: The demonstrator's action budget in a correction recording: high enough that only its coverage
 #: rule makes it fold (a budget forces folds on cloths not yet smooth).
 DEMONSTRATOR_BUDGET = 40
-#: The recording folders' names: correction_NNN (they sort before the demonstrations' episode_NNN,
-#: so `handfold build-dataset --validation 5` keeps the demonstrations' last five for validation).
-NAME = "correction_{:03d}"
+#: The recording folders' names, from the crumpled seed: correction_SEED. A dataset names an episode
+#: by its recording's folder, so rounds recorded on disjoint seeds can be built together; the names
+#: sort before the demonstrations' episode_NNN, so `handfold build-dataset --validation 5` keeps the
+#: demonstrations' last five for validation.
+NAME = "correction_{}"
 
 
 @dataclass(frozen=True)
@@ -274,7 +276,7 @@ def _record_one(args: tuple) -> dict:
 def record_correction_set(out: str | Path, checkpoint: str | Path, episodes: int, seed: int, visits: int = 15,
                           keep_demonstrated: float = 0.3, workers: int = 1, overwrite: bool = False,
                           progress: bool = True, command: str | None = None) -> dict:
-    """Record `episodes` correction recordings (seeds `seed`, `seed`+1, ...) into `out`/correction_NNN.
+    """Record `episodes` correction recordings (seeds `seed`, `seed`+1, ...) into `out`/correction_SEED.
 
     Recordings already complete for the same seed and student checkpoint are kept (an interrupted
     run resumes, unless the settings differ); `out`/index.json, written last, lists them (their split
@@ -291,7 +293,7 @@ def record_correction_set(out: str | Path, checkpoint: str | Path, episodes: int
     out.mkdir(parents=True, exist_ok=True)
     jobs, summaries = [], {}
     for k in range(episodes):
-        folder = out / NAME.format(k)
+        folder = out / NAME.format(seed + k)
         spec = CorrectionSpec(seed=seed + k, checkpoint=str(checkpoint), visits=visits,
                               keep_demonstrated=keep_demonstrated)
         if not overwrite and _complete(folder, spec, sha):
@@ -301,7 +303,7 @@ def record_correction_set(out: str | Path, checkpoint: str | Path, episodes: int
     summaries.update(run_recording_jobs(jobs, _record_one, workers, "recording corrections", progress))
     index = {"format": "handfold-recordings", "kind": "corrections", "command": command, "seed": seed,
              "demonstrator": "seeing", "student": {"checkpoint": str(checkpoint), "sha256": sha},
-             "episodes": [{"name": NAME.format(k), "seed": seed + k, "split": "train"} for k in range(episodes)]}
+             "episodes": [{"name": NAME.format(seed + k), "seed": seed + k, "split": "train"} for k in range(episodes)]}
     write_json_atomic(out / "index.json", index)
     return {"out": str(out), "episodes": episodes, "recorded": len(jobs),
             "summaries": [summaries[k] for k in range(episodes)]}
