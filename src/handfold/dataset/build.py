@@ -32,6 +32,7 @@ import os
 import shutil
 import tempfile
 import zlib
+from collections import Counter
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Iterable, Sequence
@@ -138,7 +139,6 @@ class EpisodeLabels:
     actions: list[LabelledAction]
     dropped: list[dict]
     geometry: ObservationGeometry
-
 
 
 def resolve_recording(recording: str, episode_file: Path) -> Path:
@@ -382,7 +382,8 @@ def build_dataset(episodes: Sequence[str | Path], out: str | Path, config: Datas
         labels.append(label_episode(path, config))
     names = [e.name for e in labels]
     if len(set(names)) != len(names):
-        clashes = {n: [e.recording for e in labels if e.name == n] for n in sorted(set(names)) if names.count(n) > 1}
+        clashes = {n: [e.recording for e in labels if e.name == n] for n, count in sorted(Counter(names).items())
+                   if count > 1}
         shown = "; ".join(f"{n}: {', '.join(paths)}" for n, paths in list(clashes.items())[:3])
         raise DatasetError(f"{len(clashes)} recording name(s) come from more than one recording ({shown}); a dataset "
                            "names an episode by its recording's folder, so rename one of each pair")

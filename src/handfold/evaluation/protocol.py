@@ -351,7 +351,6 @@ def run_episodes(specs: Sequence[EpisodeSpec], workers: int | None = None, progr
     return records
 
 
-
 def _mean(values: Sequence[float]) -> float | None:
     return float(np.mean(values)) if len(values) else None
 

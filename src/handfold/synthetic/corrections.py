@@ -50,6 +50,8 @@ DEMONSTRATOR_BUDGET = 40
 #: sort before the demonstrations' episode_NNN, so `handfold build-dataset --validation 5` keeps the
 #: demonstrations' last five for validation.
 NAME = "correction_{}"
+#: The `generator` a correction recording's metadata names.
+GENERATOR = "handfold.synthetic.corrections"
 
 
 @dataclass(frozen=True)
@@ -239,16 +241,18 @@ def _record(spec: CorrectionSpec, out, overwrite: bool, policy, student_sha256: 
                                  "performed by the hand; robot_moves are the student's, drawn as the cloth changing "
                                  "with no hand in view at frame `frame`; frame intervals are [start, end); pixels "
                                  "are (u, v) in this recording")}
-        metadata = {"kind": "synthetic", "generator": "handfold.synthetic.corrections", "seed": spec.seed,
-                    "demonstrator": "seeing", "student": {"checkpoint": str(spec.checkpoint),
-                                                          "sha256": student_sha256},
-                    "visits": spec.visits, "keep_demonstrated": spec.keep_demonstrated,
-                    "fold_move_px": spec.fold_move_px, "handover_from": spec.handover_from,
-                    "handover_range": list(spec.handover_range), "timing": spec.timing.to_dict(),
-                    "world": world.config.to_dict(), "hand": style.to_dict()}
+        metadata = {"kind": "synthetic", "generator": GENERATOR, "seed": spec.seed, "demonstrator": "seeing",
+                    "student": {"checkpoint": str(spec.checkpoint), "sha256": student_sha256}, **_settings(spec),
+                    "timing": spec.timing.to_dict(), "world": world.config.to_dict(), "hand": style.to_dict()}
         writer.close(metadata=metadata, ground_truth=ground_truth)
     return {"path": str(out), "seed": spec.seed, "frames": writer.n_frames, "actions": len(gt_actions),
             "robot_moves": len(robot_moves), "ending": ending}
+
+
+def _settings(spec: CorrectionSpec) -> dict:
+    """The settings a recording's metadata holds and a resumed run must match (as JSON gives them back)."""
+    return {"visits": spec.visits, "keep_demonstrated": spec.keep_demonstrated, "fold_move_px": spec.fold_move_px,
+            "handover_from": spec.handover_from, "handover_range": list(spec.handover_range)}
 
 
 def _complete(folder: Path, spec: CorrectionSpec, sha256: str) -> bool:
@@ -258,11 +262,9 @@ def _complete(folder: Path, spec: CorrectionSpec, sha256: str) -> bool:
         return False
     try:
         source = json.loads(meta.read_text())["source"]
-        return (source.get("generator") == "handfold.synthetic.corrections" and source.get("seed") == spec.seed
-                and source.get("student", {}).get("sha256") == sha256 and source.get("visits") == spec.visits
-                and source.get("keep_demonstrated") == spec.keep_demonstrated
-                and source.get("fold_move_px") == spec.fold_move_px and source.get("handover_from") == spec.handover_from
-                and source.get("handover_range") == list(spec.handover_range))
+        return (source.get("generator") == GENERATOR and source.get("seed") == spec.seed
+                and source.get("student", {}).get("sha256") == sha256
+                and all(source.get(key) == value for key, value in _settings(spec).items()))
     except (ValueError, KeyError, AttributeError):
         return False
 
